@@ -1,0 +1,250 @@
+"""Command line: ``clearance-hbm point`` (harmonic balance at one frequency) and
+``clearance-hbm simulate`` (time integration at one frequency).
+
+Bad input gets one line naming the parameter and its range, exit status 2; a solve that does not
+converge says so and exits 1. Omega is dimensionless (w / w_r, w_r = sqrt(K/I) for the sdof model)
+unless ``--omega-unit rad/s``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from typing import Any, Sequence
+
+from formulation.cases import CASES, INFERRED, get_case
+from formulation.errors import InputError
+from formulation.model_io import load_model
+from formulation.models import SdofModel
+from formulation.residual import HBSettings
+
+# Fig. 14 of the paper: the default case when no model is given.
+DEFAULTS = {"zeta": 0.025, "alpha": 0.25, "b": 0.1745, "Fm": 0.05, "Fp": 0.01}
+DEFAULT_OMEGA = 0.6
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, not usage + message
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
+    return value
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer (got {text!r})") from None
+
+
+def _assignment(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"must be NAME=VALUE (got {text!r})")
+    return name.strip(), _finite(value)
+
+
+def _model_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("model (a TOML file, a built-in case, or sdof flags; default: the "
+                             "paper's Fig. 14 case)")
+    g.add_argument("model_file", nargs="?", help="TOML model file (see formulation/model_io.py)")
+    g.add_argument("--case", choices=sorted(CASES), help="built-in parameter set of the paper")
+    for name, help_ in (("I", "inertia (default 1)"), ("K", "second-stage stiffness (default 1)"),
+                        ("C", "viscous damping"), ("zeta", "damping ratio C/(2 sqrt(K I))"),
+                        ("alpha", "first-stage stiffness ratio, >= 0"),
+                        ("b", "transition (half clearance), > 0"),
+                        ("b-plus", "positive transition of an asymmetric clearance"),
+                        ("b-minus", "negative transition of an asymmetric clearance"),
+                        ("Tm", "mean torque"), ("Tp", "harmonic torque amplitude"),
+                        ("Fm", "mean torque / I"), ("Fp", "harmonic torque / I"),
+                        ("sharpness", "regularised sign tanh(sharpness x) instead of exact law")):
+        g.add_argument(f"--{name}", type=_finite, dest=name.replace("-", "_"), help=help_)
+    g.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
+                   help="change any model parameter by name (repeatable)")
+
+
+def _frequency_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--omega", type=_finite, default=None,
+                   help=f"excitation frequency (default {DEFAULT_OMEGA})")
+    p.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
+    p.add_argument("--json", action="store_true", help="machine-readable result on stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="clearance-hbm", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    point = sub.add_parser("point", help="harmonic balance at one frequency")
+    _model_options(point)
+    _frequency_options(point)
+    point.add_argument("--harmonics", type=_integer, default=12, help="H (n_max), default 12")
+    point.add_argument("--samples", type=_integer, default=256, help="AFT samples N, default 256")
+    point.add_argument("--subharmonic", type=_integer, default=1, help="q: period q 2pi/w")
+    point.add_argument("--method", choices=("newton", "kinsol"), default="newton")
+    sim = sub.add_parser("simulate", help="time integration (Dormand-Prince) to steady state")
+    _model_options(sim)
+    _frequency_options(sim)
+    sim.add_argument("--integrator", choices=("DOP853", "RK45"), default="DOP853")
+    sim.add_argument("--max-periods", type=_integer, default=3000)
+    sim.add_argument("--subharmonic", type=_integer, default=None,
+                     help="accepted for symmetry with point; the period is detected")
+    sim.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return parser
+
+
+def model_from_args(args: argparse.Namespace):
+    flags = {k: getattr(args, k) for k in ("I", "K", "C", "zeta", "alpha", "b", "b_plus",
+                                           "b_minus", "Tm", "Tp", "Fm", "Fp", "sharpness")}
+    given = {k: v for k, v in flags.items() if v is not None}
+    if args.model_file and args.case:
+        raise InputError("give a model file or --case, not both")
+    if (args.model_file or args.case) and given:
+        raise InputError(f"model flags ({', '.join('--' + k for k in given)}) apply to the "
+                         "built-in sdof model only; use --set NAME=VALUE to change a file's or "
+                         "case's parameters")
+    if args.model_file:
+        model = load_model(args.model_file)
+    elif args.case:
+        model = get_case(args.case)
+        if args.case in INFERRED:
+            print(f"note: case {args.case} uses inferred parameters (Table 3 of the paper is "
+                  "missing)", file=sys.stderr)
+    else:
+        model = _sdof_from_flags(given)
+    if args.set:
+        model = model.with_parameters(**dict(args.set))
+    return model
+
+
+def _sdof_from_flags(f: dict[str, float]) -> SdofModel:
+    from formulation.clearance import Clearance
+    from formulation.excitation import Excitation
+
+    for a, b in (("C", "zeta"), ("Tm", "Fm"), ("Tp", "Fp"), ("b", "b_plus"), ("b", "b_minus")):
+        if a in f and b in f:
+            raise InputError(f"give --{a} or --{b.replace('_', '-')}, not both")
+    if ("b_plus" in f) != ("b_minus" in f):
+        raise InputError("an asymmetric clearance needs both --b-plus and --b-minus")
+    I, K = f.get("I", 1.0), f.get("K", 1.0)
+    if I <= 0:
+        raise InputError(f"I must be > 0 (got {I:g})")
+    if K <= 0:
+        raise InputError(f"K must be > 0 (got {K:g})")
+    zeta = f.get("zeta", None if "C" in f else DEFAULTS["zeta"])
+    C = f["C"] if "C" in f else 2.0 * zeta * math.sqrt(K * I)
+    if zeta is not None and zeta < 0:
+        raise InputError(f"zeta must be >= 0 (got {zeta:g})")
+    alpha = f.get("alpha", DEFAULTS["alpha"])
+    sharp = f.get("sharpness")
+    if "b_plus" in f:
+        clr = Clearance(alpha, f["b_plus"], f["b_minus"], sharp)
+    else:
+        clr = Clearance.symmetric(alpha, f.get("b", DEFAULTS["b"]), sharp)
+    Tm = f["Tm"] if "Tm" in f else I * f.get("Fm", DEFAULTS["Fm"])
+    Tp = f["Tp"] if "Tp" in f else I * f.get("Fp", DEFAULTS["Fp"])
+    return SdofModel(I, C, K, clr, Excitation.single(Tm, Tp))
+
+
+def _omega(args: argparse.Namespace, model) -> tuple[float, float]:
+    """(omega in the user's unit, omega in rad/s)."""
+    value = DEFAULT_OMEGA if args.omega is None else args.omega
+    if value <= 0:
+        raise InputError(f"omega must be > 0 (got {value:g})")
+    if args.omega_unit == "rad/s":
+        return value, value
+    return value, value * model.reference_frequency()
+
+
+def _print_table(title: str, data: dict[str, Any]) -> None:
+    print(title)
+    keys = ("mean", "max", "min", "rms", "p2p", "regime", "mean_stage", "period", "converged",
+            "iterations", "residual_norm", "method", "message")
+    for k in keys:
+        if k in data and data[k] not in (None, ""):
+            v = data[k]
+            print(f"  {k:<14}{v:.8g}" if isinstance(v, float) else f"  {k:<14}{v}")
+
+
+def run_point(args: argparse.Namespace) -> int:
+    from clearance_hbm.point import PointOptions, solve_point
+    from continuation.newton import NewtonOptions
+
+    model = model_from_args(args)
+    settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
+    omega, omega_rad = _omega(args, model)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sol = solve_point(model, omega_rad, settings, PointOptions(NewtonOptions(method=args.method)))
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        _print_table(f"HBM  Omega = {omega:g} ({args.omega_unit}), H = {settings.harmonics}, "
+                     f"N = {settings.samples}, q = {settings.subharmonic}", data)
+    if not sol.converged:
+        print(f"clearance-hbm point: error: Newton did not converge after {sol.iterations} "
+              f"iterations (residual {sol.residual_norm:.3g}); {sol.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from simulation import SimulationOptions, simulate
+
+    model = model_from_args(args)
+    omega, omega_rad = _omega(args, model)
+    show = not args.quiet and not args.json or (not args.quiet and sys.stderr.isatty())
+    last = [0.0]
+
+    def progress(periods: int, change: float) -> None:
+        now = time.monotonic()
+        if show and now - last[0] > 0.5:
+            last[0] = now
+            print(f"\rsimulating: {periods} periods, period-map change {change:.2e}",
+                  end="", file=sys.stderr, flush=True)
+
+    options = SimulationOptions(method=args.integrator, max_periods=args.max_periods,
+                                progress=progress)
+    result = simulate(model, omega_rad, options=options)
+    if show and last[0]:
+        print(file=sys.stderr)
+    data = {"omega": omega, "omega_unit": args.omega_unit, **result.as_dict()}
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        _print_table(f"Simulation  Omega = {omega:g} ({args.omega_unit}), {args.integrator}", data)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {"point": run_point, "simulate": run_simulate}[args.command](args)
+    except InputError as exc:
+        print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug, not bad input: say so in one line unless debugging
+        if os.environ.get("CLEARANCE_HBM_DEBUG"):
+            raise
+        print(f"clearance-hbm {args.command}: internal error ({type(exc).__name__}): {exc} "
+              "(set CLEARANCE_HBM_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

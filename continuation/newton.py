@@ -1,0 +1,139 @@
+"""Newton-Raphson on a residual r(x, p) = 0 given as a CasADi Function (Eqs. 10, 21, 22).
+
+Generic: nothing here knows about clearances or harmonic balance. The first attempt is CasADi's
+``rootfinder`` (plain Newton with the exact Jacobian CasADi derives from the Function); if that
+fails, a damped Newton with backtracking on ||r|| (same exact Jacobian), and last a
+least-squares minimisation of ||r||^2 with IPOPT. Every result is checked on the residual itself
+before it is called converged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from formulation.errors import InputError, check_int, check_positive
+
+_METHODS = ("newton", "kinsol")
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """tol : convergence on ||r||_inf (Eq. 22); the residual is expected to be scaled.
+    max_iter : iterations of each method. method : CasADi rootfinder plugin.
+    fallback : try damped Newton, then IPOPT, when the rootfinder fails."""
+
+    tol: float = 1e-10
+    max_iter: int = 50
+    method: str = "newton"
+    fallback: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("tol", self.tol)
+        check_int("max_iter", self.max_iter, 1)
+        if self.method not in _METHODS:
+            raise InputError(f"method must be one of {', '.join(_METHODS)} (got {self.method!r})")
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residual_norm: float
+    method: str
+    message: str = ""
+    attempts: list[str] = field(default_factory=list)
+
+
+class NewtonSolver:
+    """Solver for one residual Function r(x, p) with x of fixed size; build once, call often."""
+
+    def __init__(self, fun: ca.Function, options: NewtonOptions = NewtonOptions()) -> None:
+        self.fun = fun
+        self.options = options
+        self._jac = fun.factory("rJ", fun.name_in(), [fun.name_out(0), f"jac:{fun.name_out(0)}:{fun.name_in(0)}"])
+        self._root = ca.rootfinder("root", options.method, fun, {
+            "abstol": options.tol, "max_iter": options.max_iter, "error_on_fail": False,
+        })
+        self._nlp: ca.Function | None = None
+
+    def norm(self, x: np.ndarray, p: Sequence[float]) -> float:
+        r = np.asarray(self.fun(x, p), dtype=float).ravel()
+        return float(np.max(np.abs(r))) if r.size else 0.0
+
+    def solve(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if not np.all(np.isfinite(x0)):
+            raise InputError("initial guess must be finite")
+        attempts = []
+        result = self._rootfinder(x0, p)
+        attempts.append(f"{result.method}: {result.message}")
+        if not result.converged and self.options.fallback:
+            for step in (self._damped, self._least_squares):
+                start = result.x if np.all(np.isfinite(result.x)) and \
+                    self.norm(result.x, p) < self.norm(x0, p) else x0
+                trial = step(start, p)
+                attempts.append(f"{trial.method}: {trial.message}")
+                trial.iterations += result.iterations
+                result = trial
+                if result.converged:
+                    break
+        result.attempts = attempts
+        return result
+
+    def _rootfinder(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
+        x = np.asarray(self._root(x0, p), dtype=float).ravel()
+        stats = self._root.stats()
+        iters = int(stats.get("iter_count", 0))
+        norm = self.norm(x, p) if np.all(np.isfinite(x)) else float("inf")
+        ok = np.isfinite(norm) and norm <= self.options.tol
+        return NewtonResult(x, bool(ok), iters, norm, f"rootfinder-{self.options.method}",
+                            str(stats.get("return_status", "")))
+
+    def _damped(self, x: np.ndarray, p: Sequence[float]) -> NewtonResult:
+        x = x.copy()
+        r, J = (np.asarray(v, dtype=float) for v in self._jac(x, p))
+        r = r.ravel()
+        norm = float(np.max(np.abs(r)))
+        for it in range(1, self.options.max_iter + 1):
+            try:
+                dx = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError:
+                dx = np.linalg.lstsq(J, -r, rcond=None)[0]
+            lam = 1.0
+            while lam > 1e-6:
+                xt = x + lam * dx
+                rt, Jt = (np.asarray(v, dtype=float) for v in self._jac(xt, p))
+                rt = rt.ravel()
+                nt = float(np.max(np.abs(rt)))
+                if np.isfinite(nt) and nt < (1.0 - 1e-4 * lam) * norm:
+                    break
+                lam *= 0.5
+            else:
+                return NewtonResult(x, False, it, norm, "damped-newton", "line search failed")
+            x, r, J, norm = xt, rt, Jt, nt
+            if norm <= self.options.tol:
+                return NewtonResult(x, True, it, norm, "damped-newton", "converged")
+        return NewtonResult(x, False, self.options.max_iter, norm, "damped-newton",
+                            "maximum iterations reached")
+
+    def _least_squares(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
+        if self._nlp is None:
+            x = ca.MX.sym("x", self.fun.size1_in(0))
+            par = ca.MX.sym("p", self.fun.size1_in(1))
+            r = self.fun(x, par)
+            self._nlp = ca.nlpsol("lsq", "ipopt", {"x": x, "p": par, "f": 0.5 * ca.sumsqr(r)}, {
+                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": self.options.tol**2, "ipopt.max_iter": 10 * self.options.max_iter,
+                "error_on_fail": False,
+            })
+        sol = self._nlp(x0=x0, p=p)
+        x = np.asarray(sol["x"], dtype=float).ravel()
+        stats = self._nlp.stats()
+        norm = self.norm(x, p)
+        return NewtonResult(x, bool(norm <= self.options.tol), int(stats.get("iter_count", 0)),
+                            norm, "ipopt-least-squares", str(stats.get("return_status", "")))

@@ -1,0 +1,93 @@
+"""Truncated Fourier series of period 2 pi in tau, and the matrices of Eqs. (11)-(12).
+
+Coefficient order (per degree of freedom): [c0, c1, s1, ..., cH, sH] of
+
+    x(tau) = c0 + sum_k c_k cos(k tau) + s_k sin(k tau),   tau = (w/q) t.
+
+The paper's Eq. (11) orders sine before cosine; we keep cosine first throughout (the CLI and CSV
+convention) and note that the difference is a fixed permutation.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+
+def size(harmonics: int) -> int:
+    return 2 * harmonics + 1
+
+
+def labels(harmonics: int) -> list[str]:
+    out = ["c0"]
+    for k in range(1, harmonics + 1):
+        out += [f"c{k}", f"s{k}"]
+    return out
+
+
+def sample_times(samples: int) -> np.ndarray:
+    """tau_i = 2 pi i / N, i = 0..N-1 (Fig. 3: t_0 starts the period, t_(N-1) is one step short)."""
+    return 2.0 * np.pi * np.arange(samples) / samples
+
+
+def basis(harmonics: int, tau: np.ndarray) -> np.ndarray:
+    """Gamma of Eq. (11)/(12a) at the given tau: row i = [1, cos tau_i, sin tau_i, ...]."""
+    tau = np.asarray(tau, dtype=float)
+    G = np.empty((tau.size, size(harmonics)))
+    G[:, 0] = 1.0
+    for k in range(1, harmonics + 1):
+        G[:, 2 * k - 1] = np.cos(k * tau)
+        G[:, 2 * k] = np.sin(k * tau)
+    return G
+
+
+@lru_cache(maxsize=32)
+def collocation(harmonics: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """(Gamma, Gamma^+) on N equispaced samples; Gamma^+ = (Gamma' Gamma)^-1 Gamma' (Eq. 13).
+
+    For N >= 2H + 1 equispaced samples Gamma' Gamma = diag(N, N/2, ..., N/2), so the
+    pseudo-inverse is a scaled transpose (the DFT) and needs no factorisation.
+    """
+    G = basis(harmonics, sample_times(samples))
+    w = np.full(size(harmonics), 2.0 / samples)
+    w[0] = 1.0 / samples
+    Gp = w[:, None] * G.T
+    G.setflags(write=False)
+    Gp.setflags(write=False)
+    return G, Gp
+
+
+@lru_cache(maxsize=32)
+def derivative(harmonics: int) -> np.ndarray:
+    """Xi of Eq. (12b) without its factor: d/dtau acting on the coefficient vector.
+
+    d/dtau (c cos k tau + s sin k tau) = k s cos k tau - k c sin k tau.
+    """
+    D = np.zeros((size(harmonics), size(harmonics)))
+    for k in range(1, harmonics + 1):
+        D[2 * k - 1, 2 * k] = k
+        D[2 * k, 2 * k - 1] = -k
+    D.setflags(write=False)
+    return D
+
+
+def evaluate(coefficients: np.ndarray, tau: np.ndarray, order: int = 0) -> np.ndarray:
+    """The series (or its ``order``-th tau-derivative) at tau; coefficients (..., 2H+1)."""
+    coefficients = np.asarray(coefficients, dtype=float)
+    H = (coefficients.shape[-1] - 1) // 2
+    c = coefficients @ np.linalg.matrix_power(derivative(H).T, order) if order else coefficients
+    return c @ basis(H, tau).T
+
+
+def amplitudes(coefficients: np.ndarray) -> np.ndarray:
+    """|X_k| = sqrt(c_k^2 + s_k^2) for k = 1..H (last axis)."""
+    c = np.asarray(coefficients, dtype=float)
+    return np.hypot(c[..., 1::2], c[..., 2::2])
+
+
+def project(values: np.ndarray, harmonics: int) -> np.ndarray:
+    """Coefficients of a uniformly sampled period (last axis), by Gamma^+."""
+    values = np.asarray(values, dtype=float)
+    _, Gp = collocation(harmonics, values.shape[-1])
+    return values @ Gp.T
