@@ -92,7 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     point.add_argument("--harmonics", type=_integer, default=12, help="H (n_max), default 12")
     point.add_argument("--samples", type=_integer, default=256, help="AFT samples N, default 256")
     point.add_argument("--subharmonic", type=_integer, default=1, help="q: period q 2pi/w")
-    point.add_argument("--method", choices=("newton", "kinsol"), default="newton")
+    point.add_argument("--method", choices=("newton", "kinsol"), default="newton",
+                       help="CasADi rootfinder plugin")
+    point.add_argument("--max-iter", type=_integer, default=50, help="Newton iterations per try")
+    point.add_argument("--no-fallback", action="store_true",
+                       help="no damped-Newton / IPOPT retry when the rootfinder fails")
     sim = sub.add_parser("simulate", help="time integration (Dormand-Prince) to steady state")
     _model_options(sim)
     _frequency_options(sim)
@@ -186,7 +190,8 @@ def run_point(args: argparse.Namespace) -> int:
     omega, omega_rad = _omega(args, model)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sol = solve_point(model, omega_rad, settings, PointOptions(NewtonOptions(method=args.method)))
+        sol = solve_point(model, omega_rad, settings, PointOptions(NewtonOptions(
+            method=args.method, max_iter=args.max_iter, fallback=not args.no_fallback)))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}
@@ -232,7 +237,10 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its one line (or --help)
+        return int(exc.code or 0)
     try:
         return {"point": run_point, "simulate": run_simulate}[args.command](args)
     except InputError as exc:

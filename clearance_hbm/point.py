@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from continuation.newton import NewtonOptions, NewtonSolver
-from formulation.equations import Model
+from continuation.arclength import ArclengthOptions, PathFollower
+from continuation.newton import NewtonOptions, NewtonResult, NewtonSolver
+from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
-from formulation.initial_guess import linear_guess, subharmonic_seeds
+from formulation.initial_guess import linear_guess, static_equilibrium, subharmonic_seeds
 from formulation.residual import HarmonicBalance, HBSettings, build_residual
 from formulation.solution import HBMSolution
 
-_SOLVERS: dict[tuple[int, NewtonOptions], NewtonSolver] = {}
+_SOLVERS: dict[tuple, NewtonSolver | PathFollower] = {}
 
 
 def _solver(hb: HarmonicBalance, options: NewtonOptions) -> NewtonSolver:
@@ -24,12 +25,44 @@ def _solver(hb: HarmonicBalance, options: NewtonOptions) -> NewtonSolver:
     return _SOLVERS[key]
 
 
+def _follower(hb: HarmonicBalance, options: ArclengthOptions) -> PathFollower:
+    key = (id(hb), options)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = PathFollower(hb.scaled, options)
+    return _SOLVERS[key]
+
+
+def amplitude_homotopy(model: Model, hb: HarmonicBalance, omega: float, p: np.ndarray,
+                       start: np.ndarray, options: ArclengthOptions) -> NewtonResult:
+    """From the static equilibrium (no harmonic excitation, lam = 0) to the full excitation
+    (lam = 1) by arclength continuation in lam, through any folds in the amplitude.
+
+    With only odd excitation orders, lam = -1 is the same problem half an excitation period
+    later, so a path that turns back and reaches lam = -1 is as good: the solution is shifted.
+    """
+    p0 = hb.solver_parameters(omega, p, 0.0)
+    dp = np.zeros_like(p0)
+    dp[-1] = 1.0
+    orders = [order for order, _, _ in numeric_equations(model).harmonics]
+    odd = all(order % 2 == 1 for order in orders)
+    path = _follower(hb, options).follow(start, 0.0, 1.0, p0, dp, -1.0 if odd else None)
+    last = path.points[-1] if path.points else None
+    x = last.x if last else start
+    if path.reached and last.mu < 0:
+        x = _half_period_shift(x, hb)
+    return NewtonResult(x, path.reached, path.evaluations,
+                        last.residual_norm if path.reached else float("inf"),
+                        "amplitude-homotopy", path.message)
+
+
 @dataclass(frozen=True)
 class PointOptions:
-    """newton : solver options. min_subharmonic_content : share of the amplitude outside the
+    """newton : solver options. homotopy : the excitation-amplitude homotopy tried when Newton
+    from the linear guess fails. min_subharmonic_content : share of the amplitude outside the
     multiples of q above which a q >= 2 solution counts as a genuine sub-harmonic."""
 
     newton: NewtonOptions = NewtonOptions()
+    homotopy: ArclengthOptions = field(default_factory=ArclengthOptions)
     min_subharmonic_content: float = 1e-4
 
 
@@ -38,43 +71,86 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
                 initial: np.ndarray | None = None) -> HBMSolution:
     """Periodic response at excitation frequency ``omega`` (rad/s) by Newton-Raphson.
 
-    Without ``initial`` the guess is the linear stage of the mean point
-    (:func:`formulation.initial_guess.linear_guess`); for q >= 2 seeded guesses are tried until
-    one converges to a genuine sub-harmonic, else the period-1 solution is returned with a
-    message saying so.
+    Tries, in order: Newton (CasADi rootfinder) from ``initial`` or from the linear stage of the
+    mean point (:func:`formulation.initial_guess.linear_guess`); for q >= 2 first from seeded
+    sub-harmonic guesses, keeping the first genuine sub-harmonic; a homotopy in the excitation
+    amplitude from the static equilibrium; and last the fallbacks of ``options.newton``
+    (damped Newton, IPOPT least squares). The result says which converged, or that none did.
     """
-    if not (isinstance(omega, (int, float)) and math.isfinite(omega) and omega > 0):
+    if isinstance(omega, bool) or not isinstance(omega, (int, float, np.floating)) or \
+            not math.isfinite(omega) or omega <= 0:
         raise InputError(f"omega must be a finite number > 0 (got {omega!r})")
     hb = build_residual(model, settings)
     p = hb.parameter_vector(model)
-    wps = np.concatenate([[omega], p, [hb.residual_scale(p)]])
-    solver = _solver(hb, options.newton)
+    wps = hb.solver_parameters(float(omega), p)
+    quick = _solver(hb, replace(options.newton, fallback=False))
+    q = settings.subharmonic
+    attempts: list[str] = []
+    iterations = 0
+    best: HBMSolution | None = None
+
+    def record(res, how: str) -> HBMSolution:
+        nonlocal iterations, best
+        iterations += res.iterations
+        attempts.append(f"{how}: {res.method} {'converged' if res.converged else res.message}")
+        sol = HBMSolution(model, settings, float(omega), hb.coefficients(res.x), res.converged,
+                          iterations, res.residual_norm, res.method)
+        if best is None or (sol.converged and not best.converged) or (
+                sol.converged == best.converged and sol.residual_norm < best.residual_norm):
+            best = sol
+        return sol
+
+    def genuine(sol: HBMSolution) -> bool:
+        return sol.converged and (q == 1 or sol.subharmonic_content()
+                                  >= options.min_subharmonic_content)
+
+    def finish(sol: HBMSolution) -> HBMSolution:
+        sol.iterations = iterations
+        sol.message = "; ".join(([sol.note] if sol.note else []) + attempts)
+        return sol
+
     if initial is not None:
         initial = np.asarray(initial, dtype=float).ravel()
         if initial.size != hb.nvar:
             raise InputError(f"initial guess must have {hb.nvar} entries (got {initial.size})")
-        guesses = [initial]
-    else:
-        base = linear_guess(model, omega, settings)
-        guesses = subharmonic_seeds(model, base, settings) + [base]
-    # Seeds are cheap tries: only the last guess gets the (slower) fallback methods.
-    quick = _solver(hb, replace(options.newton, fallback=False))
+        sol = record(_solver(hb, options.newton).solve(initial, wps), "given guess")
+        return finish(sol)
 
-    best = None
-    iterations = 0
-    for k, guess in enumerate(guesses):
-        res = (solver if k == len(guesses) - 1 else quick).solve(guess, wps)
-        iterations += res.iterations
-        sol = HBMSolution(model, settings, float(omega), hb.coefficients(res.x), res.converged,
-                          iterations, res.residual_norm, res.method, "; ".join(res.attempts))
-        if res.converged and (settings.subharmonic == 1 or initial is not None
-                              or sol.subharmonic_content() >= options.min_subharmonic_content):
-            return sol
-        if best is None or (res.converged and not best.converged) or \
-                (res.converged == best.converged and res.residual_norm < best.residual_norm):
-            best = sol
+    base = linear_guess(model, float(omega), settings)
+    for k, seed in enumerate(subharmonic_seeds(model, base, settings)):
+        sol = record(quick.solve(seed, wps), f"sub-harmonic seed {k + 1}")
+        if genuine(sol):
+            return finish(sol)
+    sol = record(quick.solve(base, wps), "linear guess")
+    if sol.converged:
+        return finish(_period_one_note(sol, q))
+    start = np.zeros((model.ndof, settings.size))
+    start[:, 0] = static_equilibrium(numeric_equations(model))[0]
+    sol = record(amplitude_homotopy(model, hb, float(omega), p, start.ravel(), options.homotopy),
+                 "amplitude homotopy")
+    if sol.converged:
+        return finish(_period_one_note(sol, q))
+    if options.newton.fallback:
+        sol = record(_solver(hb, options.newton).solve(base, wps), "fallbacks")
+        if sol.converged:
+            return finish(_period_one_note(sol, q))
     assert best is not None
-    if best.converged and settings.subharmonic > 1:
-        best.message = (f"no genuine period-{settings.subharmonic} solution found from "
-                        f"{len(guesses)} guesses; this is the period-1 solution")
-    return best
+    return finish(best)
+
+
+def _half_period_shift(x: np.ndarray, hb: HarmonicBalance) -> np.ndarray:
+    """Coefficients of x(t + pi/w): harmonic k of w/q turns by k pi/q."""
+    q, H = hb.settings.subharmonic, hb.settings.harmonics
+    A = hb.coefficients(x).copy()
+    for k in range(1, H + 1):
+        c, s = A[:, 2 * k - 1].copy(), A[:, 2 * k].copy()
+        ang = k * np.pi / q
+        A[:, 2 * k - 1] = c * np.cos(ang) + s * np.sin(ang)
+        A[:, 2 * k] = -c * np.sin(ang) + s * np.cos(ang)
+    return A.ravel()
+
+
+def _period_one_note(sol: HBMSolution, q: int) -> HBMSolution:
+    if q > 1 and sol.subharmonic_content() < 1e-8:
+        sol.note = f"no genuine period-{q} solution found; this is the period-1 solution"
+    return sol

@@ -58,6 +58,8 @@ class NewtonSolver:
         self._jac = fun.factory("rJ", fun.name_in(), [fun.name_out(0), f"jac:{fun.name_out(0)}:{fun.name_in(0)}"])
         self._root = ca.rootfinder("root", options.method, fun, {
             "abstol": options.tol, "max_iter": options.max_iter, "error_on_fail": False,
+            # divergence shows as inf/NaN iterates, which we detect on the result ourselves
+            "show_eval_warnings": False,
         })
         self._nlp: ca.Function | None = None
 
@@ -137,3 +139,4 @@ class NewtonSolver:
         norm = self.norm(x, p)
         return NewtonResult(x, bool(norm <= self.options.tol), int(stats.get("iter_count", 0)),
                             norm, "ipopt-least-squares", str(stats.get("return_status", "")))
+

@@ -10,6 +10,7 @@ harmonic response uses the stiffness of the stages found.
 from __future__ import annotations
 
 import numpy as np
+import scipy.optimize
 
 from .equations import Model, NumericEquations, numeric_equations
 from .residual import HBSettings
@@ -27,20 +28,36 @@ def _stage_system(eq: NumericEquations, stages: list[int]) -> tuple[np.ndarray, 
 
 
 def static_equilibrium(eq: NumericEquations) -> tuple[np.ndarray, list[int]]:
-    """Mean point x_m of K x + sum_e B_e K_e f_e(w_e x) = T_m, and the stages it sits in."""
-    stages = [0] * len(eq.couplings)
-    seen = []
-    x = np.zeros(eq.ndof)
-    for _ in range(4 * len(stages) + 8):
-        K, offset = _stage_system(eq, stages)
-        x = np.linalg.lstsq(K, eq.mean_load - offset, rcond=None)[0]
-        new = [c.clearance.stage(float(c.selector @ x)) for c in eq.couplings]
-        if new == stages:
-            break
-        if new in seen:  # a cycle between stage sets: keep the last consistent attempt
-            break
-        seen.append(stages)
-        stages = new
+    """Mean point x_m of K x + sum_e B_e K_e f_e(w_e x) = T_m, and the stages it sits in.
+
+    f_e is monotone (alpha >= 0), so the statics are the minimum of the convex potential
+    V = x'Kx/2 + sum_e K_e Phi_e(w_e x) - T_m'x with Phi_e' = f_e; the minimiser is then
+    polished by solving the linear system of the stages it sits in. For Eq. (6) this is the
+    caption of Fig. 2: delta_m = F_m/alpha inside the first stage, else F_m + (1 - alpha) b,
+    and for alpha = 0 a load always closes the clearance.
+    """
+    def potential(x: np.ndarray) -> tuple[float, np.ndarray]:
+        v = 0.5 * x @ eq.K @ x - eq.mean_load @ x
+        g = eq.K @ x - eq.mean_load
+        for c in eq.couplings:
+            u = float(c.selector @ x)
+            law = c.clearance
+            up, lo = max(u - law.b_plus, 0.0), min(u + law.b_minus, 0.0)
+            v += c.stiffness * (0.5 * law.alpha * u * u + 0.5 * (1.0 - law.alpha) * (up**2 + lo**2))
+            g = g + c.stiffness * float(law.force(u)) * c.direction
+        return v, g
+
+    # K is symmetric for chains and sdof models; the potential exists because the couplings
+    # act along their own selectors (direction = selector up to the mass-weighted reduction).
+    res = scipy.optimize.minimize(potential, np.zeros(eq.ndof), jac=True, method="BFGS",
+                                  options={"gtol": 1e-14, "maxiter": 500})
+    x = res.x
+    stages = [c.clearance.stage(float(c.selector @ x)) for c in eq.couplings]
+    K, offset = _stage_system(eq, stages)
+    polished = np.linalg.lstsq(K, eq.mean_load - offset, rcond=None)[0]
+    if [c.clearance.stage(float(c.selector @ polished)) for c in eq.couplings] == stages and \
+            np.allclose(K @ polished, eq.mean_load - offset, rtol=1e-10, atol=1e-14):
+        x = polished
     return x, stages
 
 

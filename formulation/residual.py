@@ -67,7 +67,9 @@ class HarmonicBalance:
       ``R``     -> R
       ``RJ``    -> R, dR/da, dR/dw         (Newton and continuation)
       ``RJp``   -> R, dR/da, dR/dw, dR/dp  (parameter sensitivities)
-      ``scaled``-> R / s as a function of (a, [w; p; s]) for CasADi's rootfinder.
+      ``scaled``-> R / s as a function of (a, [w; p; s; lam]) for CasADi's rootfinder, with
+                   the harmonic excitation multiplied by lam (1 for the problem itself; the
+                   solver's amplitude homotopy starts at lam = 0, the static equilibrium).
     """
 
     def __init__(self, model: Model, settings: HBSettings) -> None:
@@ -87,8 +89,9 @@ class HarmonicBalance:
         a = ca.MX.sym("a", self.nvar)
         w = ca.MX.sym("w")
         p, named = symbols(model)
-        R = self._expression(model, named, a, w)
-        self._symbols = (a, w, p, R)
+        lam = ca.MX.sym("lam")
+        R_lam = self._expression(model, named, a, w, lam)
+        R = ca.substitute(R_lam, lam, 1.0)
         self.R = ca.Function("R", [a, w, p], [R], ["a", "w", "p"], ["R"])
         self.RJ = ca.Function("RJ", [a, w, p], [R, ca.jacobian(R, a), ca.jacobian(R, w)],
                               ["a", "w", "p"], ["R", "dR_da", "dR_dw"])
@@ -96,23 +99,27 @@ class HarmonicBalance:
                                [R, ca.jacobian(R, a), ca.jacobian(R, w), ca.jacobian(R, p)],
                                ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
         s = ca.MX.sym("s")
-        wps = ca.vertcat(w, p, s)
-        self.scaled = ca.Function("R_scaled", [a, wps], [R / s], ["a", "wps"], ["R"])
+        wps = ca.vertcat(w, p, s, lam)
+        self.scaled = ca.Function("R_scaled", [a, wps], [R_lam / s], ["a", "wps"], ["R"])
         self.load_scale = ca.Function("Q", [p], [ca.norm_inf(self._load(model, named))])
 
-    def _load(self, model: Model, p: dict) -> ca.MX:
+    def solver_parameters(self, omega: float, p: Sequence[float], lam: float = 1.0) -> np.ndarray:
+        """The parameter vector [w; p; s; lam] of :attr:`scaled`."""
+        p = np.asarray(p, dtype=float)
+        return np.concatenate([[omega], p, [self.residual_scale(p), lam]])
+
+    def _load(self, model: Model, p: dict, lam: ca.MX | float = 1.0) -> ca.MX:
         eq = model.equations(p)
         H, q, n = self.settings.harmonics, self.settings.subharmonic, self.ndof
-        rows = [ca.reshape(eq.mean_load, 1, n)]
-        Q = {0: rows[0]}
+        Q = {0: ca.reshape(eq.mean_load, 1, n)}
         for order, c, s in eq.harmonics:
             k = order * q
-            Q[2 * k - 1] = ca.reshape(c, 1, n)
-            Q[2 * k] = ca.reshape(s, 1, n)
+            Q[2 * k - 1] = lam * ca.reshape(c, 1, n)
+            Q[2 * k] = lam * ca.reshape(s, 1, n)
         zero = ca.MX.zeros(1, n)
         return ca.vertcat(*[Q.get(i, zero) for i in range(self.settings.size)])
 
-    def _expression(self, model: Model, p: dict, a: ca.MX, w: ca.MX) -> ca.MX:
+    def _expression(self, model: Model, p: dict, a: ca.MX, w: ca.MX, lam: ca.MX) -> ca.MX:
         eq = model.equations(p)
         H, N, q, n = (self.settings.harmonics, self.settings.samples, self.settings.subharmonic,
                       self.ndof)
@@ -131,7 +138,7 @@ class HarmonicBalance:
                 f = c.clearance.force(u, c.alpha, c.b_plus, c.b_minus)
                 forces = forces + ca.mtimes(f, c.stiffness * ca.reshape(_column(c.direction, n), 1, n))
             linear = linear + ca.mtimes(Gp, forces)
-        return ca.vec(linear - self._load(model, p))
+        return ca.vec(linear - self._load(model, p, lam))
 
     # -- numeric helpers ------------------------------------------------------------------------
     def parameter_vector(self, model: Model) -> np.ndarray:

@@ -30,6 +30,7 @@ class HBMSolution:
     residual_norm: float
     method: str = ""
     message: str = ""
+    note: str = ""
 
     @property
     def q(self) -> int:

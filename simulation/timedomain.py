@@ -12,10 +12,13 @@ right-hand side is linear and smooth there and the high-order pair keeps its acc
 ends at a located event on a transition w_e . x = +b_plus or -b_minus, and the next one starts with
 the stage the motion enters. f_s is continuous, so the acceleration is the same on both sides of a
 transition and no sliding or chattering can occur; only grazing (w_e . v ~ 0 at a transition)
-needs care, see :func:`_enter`. A smoothed law (``sharpness`` set) is integrated as it stands.
+needs care, see :meth:`_System.enter`. A smoothed law (``sharpness`` set) is integrated as it
+stands.
 
 The steady state is found from the Poincare map y_k = y(t0 + k T), T = 2 pi / w, by looking for
-the smallest p with y_k = y_(k-p); one period p T is then recorded with extremes located exactly.
+the smallest p with y_k = y_(k-p); the state is then polished by a Newton step on the p-period
+map (whose Jacobian also gives the Floquet multipliers) and one period p T is recorded, with the
+extremes located as zero-velocity events rather than read off the sample grid.
 """
 
 from __future__ import annotations
@@ -43,9 +46,9 @@ class SimulationOptions:
     Parameters
     ----------
     method : "DOP853" (8th order, default) or "RK45" (Dormand-Prince 5(4)).
-    rtol, atol : integrator tolerances. ``atol`` is scaled by the displacement scale (the largest
-        clearance transition; 1 without clearances) for displacements, and by that times w for
-        velocities, so it is dimensionless.
+    rtol, atol : integrator tolerances. ``atol`` is relative to the displacement scale (the
+        largest clearance transition; 1 without clearances): the absolute tolerance is atol times
+        that scale for displacements and times that scale and w for velocities.
     max_periods : excitation periods to integrate before giving up on a steady state.
     max_period_multiple : the response periods looked for, 1..this many excitation periods.
     steady_tol : relative tolerance of the period-map check |y_k - y_(k-p)| <= tol * scale.
@@ -114,6 +117,13 @@ class _System:
                               for i in self.smooth]
         self._linear: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
 
+    def change(self, a: np.ndarray, b: np.ndarray) -> float:
+        """Relative distance of two states in max(|dx|, |dv| / w), for the Poincare test."""
+        n, w = self.n, self.omega
+        size = lambda y: max(np.abs(y[:n]).max(), np.abs(y[n:]).max() / w)
+        d = max(np.abs(a[:n] - b[:n]).max(), np.abs(a[n:] - b[n:]).max() / w)
+        return float(d / max(size(a), size(b), self.xscale))
+
     def linear_part(self, stages: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """y' = A y + c + forcing(t) with the exact clearances frozen in ``stages``."""
         if stages not in self._linear:
@@ -153,26 +163,28 @@ class _System:
         us = [cp.selector @ y[:self.n] for cp in laws]
         stages = tuple(cp.clearance.stage(u) for cp, u in zip(laws, us))
         # On a transition both neighbouring laws give the same force, so any stage will do
-        # for the acceleration that _enter may need.
-        return tuple(self._enter(k, y, t, stages, 1 if u == cp.b_plus else -1)
+        # for the acceleration that enter may need.
+        return tuple(self.enter(k, y, t, stages, 1 if u == cp.b_plus else -1)
                      if u in (cp.b_plus, -cp.b_minus) else stages[k]
                      for k, (cp, u) in enumerate(zip(laws, us)))
 
-    def _enter(self, k: int, y: np.ndarray, t: float, stages: tuple[int, ...], side: int) -> int:
-        """Stage entered by exact clearance k on its transition ``side`` (+1: b_plus, -1: -b_minus).
+    def enter(self, k: int, y: np.ndarray, t: float, stages: tuple[int, ...], side: int) -> int:
+        """Stage entered by exact clearance k at transition ``side`` (+1: b_plus, -1: -b_minus).
 
-        The sign of w.v decides; when the excursion it would start is shallower than the
-        displacement tolerance (u'^2 / 2|u''|, grazing) the sign of the acceleration decides
-        instead, which skips a negligible excursion rather than restarting again and again.
+        The sign of w.v decides. When the excursion it would start is shallower than the
+        displacement tolerance (u'^2 / 2|u''|: grazing) the sign of the acceleration decides
+        instead, which skips a negligible excursion rather than restarting again and again; if
+        both vanish, the located event's own crossing (out of the current stage) decides.
         """
         cp = self.couplings[self.exact[k]]
         n = self.n
         du = cp.selector @ y[n:]
         ddu = cp.selector @ self.rhs(stages)(t, y)[n:]
-        if du * du <= 2.0 * abs(ddu) * self.atol[0] or du == 0.0:
+        if du * du <= 2.0 * abs(ddu) * self.atol[0]:
             du = ddu
-        outward = du * side > 0.0
-        return side if outward else 0
+        if du == 0.0:
+            du = side if stages[k] == 0 else -side
+        return side if du * side > 0.0 else 0
 
 
 # -- piecewise integration ---------------------------------------------------------------------
@@ -204,7 +216,7 @@ class Trajectory:
 class Integration:
     """Outcome of :func:`integrate`.
 
-    ``transitions`` lists (t, coupling index, new stage) of every located stage change;
+    ``transitions`` lists (t, coupling index, new stage, state) of every located stage change;
     ``stationary[i]`` holds (times, values) where watch row i has zero velocity, i.e. the
     interior extremes of ``row . x``.
     """
@@ -223,23 +235,35 @@ def _event(fun: Callable, terminal: bool, direction: float) -> Callable:
     return fun
 
 
-def _transition_events(system: _System, stages: tuple[int, ...]) -> list[tuple[Callable, int, int]]:
-    """Terminal events on the boundaries of the current stage: (event, clearance k, side)."""
+def _transition_events(system: _System, stages: tuple[int, ...], y: np.ndarray
+                       ) -> list[tuple[Callable, int, int]]:
+    """Terminal events on the boundaries of the current stage: (event, clearance k, side).
+
+    A segment usually starts on a transition, where the event function is zero to within the
+    root-finding error, and scipy would then report a spurious root at the start (or, with the
+    wrong sign, miss the next true one). So each boundary is moved, by no more than that error
+    plus a few ulps, just past the starting point: the start lies strictly inside its stage.
+    """
     n, out = system.n, []
     for k, (i, s) in enumerate(zip(system.exact, stages)):
         cp = system.couplings[i]
-        w, bp, bm = cp.selector, cp.b_plus, cp.b_minus
-        if s in (0, 1):
-            out.append((_event(lambda t, y, w=w, bp=bp: w @ y[:n] - bp, True,
-                               1.0 if s == 0 else -1.0), k, 1))
-        if s in (0, -1):
-            out.append((_event(lambda t, y, w=w, bm=bm: w @ y[:n] + bm, True,
-                               -1.0 if s == 0 else 1.0), k, -1))
+        w = cp.selector
+        u = w @ y[:n]
+        slack = 16 * _EPS * max(cp.b_plus, cp.b_minus, abs(u))
+        if s == 0:
+            edges = [(max(cp.b_plus, u + slack), 1.0, 1), (min(-cp.b_minus, u - slack), -1.0, -1)]
+        elif s == 1:
+            edges = [(min(cp.b_plus, u - slack), -1.0, 1)]
+        else:
+            edges = [(max(-cp.b_minus, u + slack), 1.0, -1)]
+        for edge, direction, side in edges:
+            out.append((_event(lambda t, y, w=w, e=edge: w @ y[:n] - e, True, direction), k, side))
     return out
 
 
 def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
          watch: np.ndarray | None) -> Integration:
+    """Segment loop behind :func:`integrate`: one solve_ivp call per frozen-stage segment."""
     opts, n = system.options, system.n
     # Zero velocity of each exact clearance's displacement: an extremum found beyond the current
     # stage means the motion crossed a transition and came back within one step, which the
@@ -255,7 +279,7 @@ def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
     stages = system.stages_at(y, t)
     stalled = 0
     while t < t1:
-        trans = _transition_events(system, stages)
+        trans = _transition_events(system, stages, y)
         rhs = system.rhs(stages)
         sol = solve_ivp(rhs, (t, t1), y, method=opts.method, rtol=opts.rtol, atol=system.atol,
                         events=[e for e, _, _ in trans] + stat_events, dense_output=dense)
@@ -276,7 +300,9 @@ def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
             watch_t[r].extend(te[keep])
             watch_u[r].extend(ye[keep][:, :n] @ rows_w[r] if keep.any() else [])
         if dense and t_end > t:
-            starts.append(t), ends.append(t_end), pieces.append(sol.sol)
+            starts.append(t)
+            ends.append(t_end)
+            pieces.append(sol.sol)
         if hit is None and missed is None:
             t, y = t1, y_end
             break
@@ -287,9 +313,9 @@ def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
             raise RuntimeError(f"event location stalled at t = {t:.12g}: repeated transitions "
                                "at a grazing point")
         t, y = t_end, y_end
-        new = system._enter(k, y, t, stages, side)
+        new = system.enter(k, y, t, stages, side)
         stages = stages[:k] + (new,) + stages[k + 1:]
-        transitions.append((t, system.exact[k], new))
+        transitions.append((t, system.exact[k], new, y))
     traj = Trajectory(np.array(starts), np.array(ends), tuple(pieces)) if dense and pieces else None
     stationary = tuple((np.array(a), np.array(b)) for a, b in zip(watch_t, watch_u))
     return Integration(y, t, len(transitions), transitions, traj, stationary)
@@ -301,7 +327,9 @@ def _missed_excursion(system: _System, stages: tuple[int, ...], sol: Any, n_tran
 
     Returns (t_cross, state, clearance k, side, sol cut at t_cross) or None.
     """
-    n, tol = system.n, system.atol[0]
+    # Deeper than the grazing threshold of _System.enter (with margin), or a skipped graze would
+    # be "found" again here.
+    n, tol = system.n, 4.0 * system.atol[0]
     first = None
     for k, (i, s) in enumerate(zip(system.exact, stages)):
         cp = system.couplings[i]
@@ -320,19 +348,21 @@ def _missed_excursion(system: _System, stages: tuple[int, ...], sol: Any, n_tran
     tm, k, side = first
     cp = system.couplings[system.exact[k]]
     b = cp.b_plus if side == 1 else -cp.b_minus
+    ia = max(int(np.searchsorted(sol.t, tm, side="right")) - 1, 0)
+    ta = sol.t[ia]
     dense = sol.sol
     if dense is None:
         # Every step end lies on the proper side (a sign change there would have fired), so the
-        # crossing is inside the last step before tm: redo that step with dense output.
-        ia = max(int(np.searchsorted(sol.t, tm, side="right")) - 1, 0)
+        # crossing is inside the step from ta: redo just that step, same size, with dense output.
+        tb = sol.t[min(ia + 1, sol.t.size - 1)]
         opts = system.options
-        dense = solve_ivp(system.rhs(stages), (sol.t[ia], tm), sol.y[:, ia], method=opts.method,
-                          rtol=opts.rtol, atol=system.atol, dense_output=True).sol
-        ta = sol.t[ia]
-    else:
-        ta = sol.t[max(int(np.searchsorted(sol.t, tm, side="right")) - 1, 0)]
-    tc = brentq(lambda t: rows_c[k] @ dense(t)[:n] - b, ta, tm,
-                xtol=4 * _EPS * max(1.0, abs(tm)), rtol=4 * _EPS)
+        dense = solve_ivp(system.rhs(stages), (ta, tb), sol.y[:, ia], method=opts.method,
+                          rtol=opts.rtol, atol=system.atol, first_step=tb - ta,
+                          dense_output=True).sol
+    g = lambda t: rows_c[k] @ dense(t)[:n] - b
+    if g(ta) * g(tm) > 0.0:
+        return None  # an excursion the redone step does not reproduce is integrator noise
+    tc = brentq(g, ta, tm, xtol=4 * _EPS * max(1.0, abs(tm)), rtol=4 * _EPS)
     return tc, dense(tc), k, side, _Cut(sol, tc)
 
 
@@ -364,27 +394,31 @@ def integrate(model: Model, omega: float, state0: np.ndarray, t0: float, t1: flo
     -------
     Integration with the final state, the located transitions and the optional dense output.
     """
-    y0 = _prepare(model, omega, state0)
+    omega, y0 = _prepare(model, omega, state0, options)
     t0, t1 = check_finite("t0", t0), check_finite("t1", t1)
     if not t1 > t0:
         raise InputError(f"t1 must be > t0 (got t0 = {t0:g}, t1 = {t1:g})")
+    system = _System(model, omega, options)
     if watch is not None:
         watch = np.atleast_2d(np.asarray(watch, dtype=float))
         if watch.ndim != 2 or watch.shape[1] != system.n:
             raise InputError(f"watch rows must have {system.n} entries (got shape {watch.shape})")
-    return _run(_System(model, omega, options), y0, t0, t1, dense, watch)
+    return _run(system, y0, t0, t1, dense, watch)
 
 
-def _prepare(model: Model, omega: float, state: np.ndarray | None) -> np.ndarray:
-    check_positive("omega", omega)
+def _prepare(model: Model, omega: float, state: np.ndarray | None,
+             options: SimulationOptions) -> tuple[float, np.ndarray]:
+    if not isinstance(options, SimulationOptions):
+        raise InputError("options must be a SimulationOptions")
+    omega = check_positive("omega", omega)
     n = int(model.ndof)
     if state is None:
-        return np.zeros(2 * n)
+        return omega, np.zeros(2 * n)
     y = np.asarray(state, dtype=float).ravel()
     if y.shape != (2 * n,) or not np.all(np.isfinite(y)):
         raise InputError(f"initial state must be 2 n = {2 * n} finite numbers (x then v) "
                          f"(got shape {np.shape(state)})")
-    return y
+    return omega, y
 
 
 # -- steady state ------------------------------------------------------------------------------
@@ -398,7 +432,10 @@ class SimulationResult:
     (x, v), a whole number of excitation periods after the simulation's start, so that the phase
     matches a harmonic-balance solution written in the same time origin. ``period`` is in
     excitation periods (None if no periodic state was found; then ``max_period_multiple``
-    periods are recorded so that the envelope can still be inspected).
+    periods are recorded so that the envelope can still be inspected). ``poincare_change`` is
+    the relative mismatch |y(t0 + p T) - y(t0)| of ``state0``; ``multipliers`` are the Floquet
+    multipliers of the orbit (from the finite-difference Jacobian of the p-period map; all inside
+    the unit circle for a stable orbit), None if no orbit was found.
     """
 
     omega: float
@@ -417,6 +454,7 @@ class SimulationResult:
     coordinate_summaries: list[ResponseSummary]
     n_events: int
     poincare_change: float
+    multipliers: np.ndarray | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary of the primary output."""
@@ -440,59 +478,102 @@ def simulate(model: Model, omega: float, initial_state: np.ndarray | None = None
     t0 : start time (the excitation phase is that of the model at t0).
     options : see :class:`SimulationOptions`.
 
-    The Poincare states y_k = y(t0 + k T) are compared in the scaled norm
-    max(|dx|, |dv| / omega); the steady state of period p T is accepted when
-    |y_k - y_(k-p)| <= steady_tol * scale holds twice in a row and the remaining transient,
-    extrapolated from the geometric decay of that difference, is below the same bound. scale is
-    the largest of the state norms and the displacement scale (largest transition).
+    The Poincare states y_k = y(t0 + k T) are compared in the scaled norm max(|dx|, |dv| / w)
+    relative to the larger of the states' norms and the displacement scale (largest transition).
+    A period p T is accepted when |y_k - y_(k-p)| <= steady_tol * scale holds twice in a row for
+    the smallest such p. What is left of the transient (about steady_tol / (1 - |mu|) for a
+    leading Floquet multiplier mu, i.e. much more than steady_tol when the damping is light) is
+    then removed by one Newton step on the p-period map, with its Jacobian from finite
+    differences; the step is kept only if it reduces the mismatch. A transient whose free
+    oscillation nearly repeats after p periods (multiplier ~ |mu| e^(2 pi i m / p)) dies out
+    faster in the p-period differences than in the 1-period ones, so p can be accepted first for
+    an orbit of a shorter period; the orbit's own period is therefore read off the polished
+    state, as the first q <= p with y(t0 + q T) = y(t0).
     """
-    y = _prepare(model, omega, initial_state)
+    omega, y = _prepare(model, omega, initial_state, options)
     t0 = check_finite("t0", t0)
     system = _System(model, omega, options)
-    n, T, P = system.n, system.period, options.max_period_multiple
-    tol = options.steady_tol
-    scaled = lambda y: np.concatenate([y[:n], y[n:] / omega])
-    history = [scaled(y)]
-    states = [y]
+    T, P, tol = system.period, options.max_period_multiple, options.steady_tol
+    history = [y]
     n_events, period, change, k = 0, None, math.inf, 0
-    last_d: dict[int, float] = {}
+    last: dict[int, float] = {}
     while k < options.max_periods:
         step = _run(system, y, t0 + k * T, t0 + (k + 1) * T, False, None)
         y, k = step.state, k + 1
         n_events += step.n_events
-        history.append(scaled(y))
-        states.append(y)
-        del history[:-(2 * P + 2)], states[:-2]
+        history.append(y)
+        del history[:-(P + 1)]
         change = math.inf
         for p in range(1, min(P, k) + 1):
-            scale = max(np.abs(history[-1]).max(), np.abs(history[-1 - p]).max(), system.xscale)
-            d = float(np.abs(history[-1] - history[-1 - p]).max()) / scale
-            prev = last_d.get(p, math.inf)
-            last_d[p] = d
+            d, prev = system.change(history[-1], history[-1 - p]), last.get(p, math.inf)
+            last[p] = d
             change = min(change, d)
-            if d <= tol and prev <= tol and period is None:
-                r = (d / prev) ** p if prev > 0 else 0.0
-                if r >= 1.0 or d * r / (1.0 - r) <= tol:
-                    period = p
-        if options.progress is not None and (k % 10 == 0 or period is not None):
+            if period is None and d <= tol and prev <= tol:
+                period = p
+        if options.progress is not None and (k % 10 == 0 or period is not None
+                                             or k == options.max_periods):
             options.progress(k, change)
         if period is not None:
             break
     converged = period is not None
     p = period if converged else P
+    ts = t0 + k * T
+    multipliers = None
     if converged:
-        message = (f"periodic steady state of period {p} T reached after {k} excitation periods")
+        y, change, multipliers = _polish(system, y, ts, p, change)
+        q = _shortest_period(system, y, ts, p, tol)
+        if q < p:
+            period = p = q
+            y, change, multipliers = _polish(system, y, ts, p, change)
+        message = f"periodic steady state of period {p} T reached after {k} excitation periods"
+        top = float(np.abs(multipliers).max())
+        if top > 1.0 + 1e-6:
+            message += (f"; the orbit is unstable (largest |Floquet multiplier| {top:.4g}): the "
+                        "start must have been on it")
     else:
         message = (f"no periodic steady state detected within {k} excitation periods (periods "
                    f"1..{P} T checked, smallest relative Poincare change {change:.3g} > "
                    f"{tol:g}): quasi-periodic or chaotic response, or a slow transient")
-    return _record(model, system, y, t0 + k * T, p, options, period, converged, k, message,
-                   n_events, change)
+    return _record(model, system, y, ts, p, options, period, converged, k, message,
+                   n_events, change, multipliers)
+
+
+def _shortest_period(system: _System, y: np.ndarray, ts: float, p: int, tol: float) -> int:
+    """Smallest q <= p after which the (polished) state y repeats."""
+    z, T = y, system.period
+    for q in range(1, p):
+        z = _run(system, z, ts + (q - 1) * T, ts + q * T, False, None).state
+        if system.change(z, y) <= tol:
+            return q
+    return p
+
+
+def _polish(system: _System, y: np.ndarray, ts: float, p: int, change: float
+            ) -> tuple[np.ndarray, float, np.ndarray]:
+    """One Newton step on y -> y(ts + p T) towards its fixed point.
+
+    Returns (state, relative mismatch, Floquet multipliers = eigenvalues of the map's Jacobian).
+    """
+    n, end = system.n, ts + p * system.period
+    pmap = lambda z: _run(system, z, ts, end, False, None).state
+    fy = pmap(y)
+    before = system.change(fy, y)
+    scale = max(np.abs(y[:n]).max(), np.abs(y[n:]).max() / system.omega, system.xscale)
+    h = 1e-6 * scale * np.concatenate([np.ones(n), np.full(n, system.omega)])
+    J = np.column_stack([(pmap(y + h[i] * e) - fy) / h[i] for i, e in enumerate(np.eye(2 * n))])
+    multipliers = np.linalg.eigvals(J)
+    try:
+        z = y + np.linalg.solve(np.eye(2 * n) - J, fy - y)
+    except np.linalg.LinAlgError:
+        return y, change, multipliers
+    after = system.change(pmap(z), z)
+    return (z, after, multipliers) if after < before else (y, change, multipliers)
 
 
 def _record(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
             options: SimulationOptions, period: int | None, converged: bool, k: int,
-            message: str, n_events: int, change: float) -> SimulationResult:
+            message: str, n_events: int, change: float,
+            multipliers: np.ndarray | None = None) -> SimulationResult:
     n, T = system.n, system.period
     out_row = np.asarray(model.output_selector(), dtype=float).reshape(n)
     watch = np.vstack([out_row, np.eye(n)])
@@ -505,12 +586,12 @@ def _record(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
     def summary(values: np.ndarray, stationary: tuple) -> ResponseSummary:
         _, ext = stationary
         cands = np.concatenate([values, ext]) if ext.size else values
-        # The uniform samples are spectrally accurate means for a periodic signal whose first
-        # jump is in the third derivative (f_s is continuous with a kinked slope).
+        # The rectangle rule on a periodic signal errs by O(h^4) here, as the first jump is in
+        # the third derivative (f_s is continuous, its slope is not): ~1e-12 at 2048 samples.
         return summarize(values.mean(), values, extremes=(float(cands.max()), float(cands.min())))
 
     main = summary(out_row @ x, run.stationary[0])
     coords = [summary(x[i], run.stationary[1 + i]) for i in range(n)]
     regime = classify(main, system.couplings[0].clearance) if system.couplings else None
     return SimulationResult(system.omega, period, converged, k, message, t, x, v, out_row @ x, ts,
-                            y, main, regime, coords, n_events + run.n_events, change)
+                            y, main, regime, coords, n_events + run.n_events, change, multipliers)
