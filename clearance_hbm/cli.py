@@ -103,8 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--integrator", choices=("DOP853", "RK45"), default="DOP853")
     sim.add_argument("--max-periods", type=_integer, default=3000)
     sim.add_argument("--subharmonic", type=_integer, default=None,
-                     help="accepted for symmetry with point; the period is detected")
+                     help="expected period in excitation periods; the detected period is "
+                          "compared with it (detection covers 1..8)")
     sim.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sim.add_argument("--progress", action="store_true",
+                     help="progress lines on stderr even when it is not a terminal")
     return parser
 
 
@@ -212,22 +215,30 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     model = model_from_args(args)
     omega, omega_rad = _omega(args, model)
-    show = not args.quiet and not args.json or (not args.quiet and sys.stderr.isatty())
+    if args.subharmonic is not None and args.subharmonic < 1:
+        raise InputError(f"subharmonic must be an integer >= 1 (got {args.subharmonic})")
+    # progress on a terminal (overwritten in place), or as lines when asked for with --progress
+    tty = sys.stderr.isatty()
+    show = not args.quiet and (tty or args.progress)
     last = [0.0]
 
     def progress(periods: int, change: float) -> None:
         now = time.monotonic()
         if show and now - last[0] > 0.5:
             last[0] = now
-            print(f"\rsimulating: {periods} periods, period-map change {change:.2e}",
-                  end="", file=sys.stderr, flush=True)
+            text = f"simulating: {periods} periods, period-map change {change:.2e}"
+            print(f"\r{text}" if tty else text, end="" if tty else "\n", file=sys.stderr,
+                  flush=True)
 
     options = SimulationOptions(method=args.integrator, max_periods=args.max_periods,
                                 progress=progress)
     result = simulate(model, omega_rad, options=options)
-    if show and last[0]:
+    if show and tty and last[0]:
         print(file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **result.as_dict()}
+    if args.subharmonic is not None and result.period != args.subharmonic:
+        print(f"note: expected period {args.subharmonic}, detected {result.period}",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(data, indent=2))
     else:

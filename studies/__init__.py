@@ -1,0 +1,1 @@
+"""Scripted studies of the reference paper's figures and tables (see studies/README.md)."""

@@ -1,0 +1,45 @@
+"""Harmonic balance (H = 12, N = 256) against the time-domain steady state (independent method)."""
+
+import numpy as np
+import pytest
+
+from clearance_hbm.point import solve_point
+from formulation import HBSettings
+from formulation.cases import fig12, fig14
+from simulation import SimulationOptions, simulate
+
+
+@pytest.mark.parametrize("Omega", [0.6, 0.686, 0.9])
+def test_fig14_hbm_matches_simulation_from_its_own_state(Omega):
+    """Several steady states coexist at some of these frequencies, so the simulation starts on
+    the HBM orbit (its state at t = 0) and is run to its own steady state."""
+    model = fig14()
+    sol = solve_point(model, Omega, HBSettings(12, 256))
+    assert sol.converged
+    sim = simulate(model, Omega, initial_state=sol.state(0.0))
+    assert sim.converged and sim.period == 1
+    h, s = sol.summary(), sim.summary
+    assert abs(h.max - s.max) < 1e-4
+    assert abs(h.min - s.min) < 1e-4
+    assert abs(h.mean - s.mean) < 1e-4
+    # and the orbit itself, sample by sample at the recorded times
+    assert np.max(np.abs(sol.evaluate(sim.t - sim.t0) - sim.output)) < 2e-4
+
+
+def test_subharmonic_q2_matches_period2_simulation():
+    """Fig. 12 parameters at Omega = 1.4: a period-2 steady state exists (region D)."""
+    model = fig12(0.25)
+    omega = 1.4
+    sol = solve_point(model, omega, HBSettings(12, 256, subharmonic=2))
+    assert sol.converged and sol.subharmonic_content() > 0.5
+    # the simulation from rest, independent of the HBM, finds the period-2 orbit on its own
+    sim = simulate(model, omega)
+    assert sim.converged and sim.period == 2
+    h, s = sol.summary(), sim.summary
+    assert abs(h.max - s.max) < 1e-4 and abs(h.min - s.min) < 1e-4
+    assert abs(h.mean - s.mean) < 1e-4 and abs(h.rms - s.rms) < 1e-4
+    # the orbits coincide up to the choice of which excitation period starts the response
+    t = sim.t - sim.t0
+    err = min(np.max(np.abs(sol.evaluate(t + shift) - sim.output))
+              for shift in (0.0, 2 * np.pi / omega))
+    assert err < 2e-4
