@@ -75,6 +75,22 @@ def sx_graph(model):
     return ca.Function("sx", [a, w], [R, ca.jacobian(R, a), ca.jacobian(R, w)])
 
 
+def ten_dof_chain():
+    """10 inertias in a semi-definite chain, 3 clearances among 9 joints (9 relative DOF)."""
+    from formulation import (Clearance, ClearanceSpring, Damper, Excitation, Spring, Torque,
+                             TorsionalChain)
+
+    conns = []
+    for i in range(9):
+        if i in (0, 4, 7):
+            conns.append(ClearanceSpring(i, i + 1, 1.0 + i, Clearance.symmetric(0.2, 0.1)))
+        else:
+            conns.append(Spring(i, i + 1, 2.0 + i))
+        conns.append(Damper(i, i + 1, 0.02))
+    return TorsionalChain(tuple(1.0 + 0.1 * i for i in range(10)), tuple(conns),
+                          (Torque(0, Excitation.single(0.05, 0.02)), Torque(9, Excitation(-0.05))))
+
+
 def main() -> None:
     model = fig14()
     settings = HBSettings(H, N)
@@ -108,6 +124,20 @@ def main() -> None:
     print(f"  same at the resonance, Omega 0.686 (rootfinder fails, fallback) "
           f"{t_solve_res * 1e3:8.2f} ms")
     print(f"  ratios: MX/numpy {t_eval / t_numpy:.2f}, SX/MX {t_sx / t_eval:.2f}")
+
+    chain = ten_dof_chain()
+    t = time.perf_counter()
+    hbc = HarmonicBalance(chain, settings)
+    t_build_c = time.perf_counter() - t
+    pc = hbc.parameter_vector(chain)
+    w = 0.8 * chain.reference_frequency()
+    ac = solve_point(chain, w, settings).coefficients.ravel()
+    t_eval_c = median_time(lambda: hbc.RJ(ac, w, pc), repeat=500)
+    t_solve_c = median_time(lambda: solve_point(chain, w, settings), repeat=10)
+    print(f"10-inertia chain, 3 clearances ({chain.ndof} DOF, {hbc.nvar} unknowns)")
+    print(f"  build residual Functions          {t_build_c * 1e3:8.2f} ms")
+    print(f"  R + dR/da + dR/dw                 {t_eval_c * 1e3:8.3f} ms")
+    print(f"  single-frequency solve            {t_solve_c * 1e3:8.2f} ms")
 
 
 if __name__ == "__main__":

@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="CasADi rootfinder plugin")
     point.add_argument("--max-iter", type=_integer, default=50, help="Newton iterations per try")
     point.add_argument("--no-fallback", action="store_true",
-                       help="no damped-Newton / IPOPT retry when the rootfinder fails")
+                       help="Newton from the initial guess only: no amplitude homotopy, no "
+                            "IPOPT least squares")
     sim = sub.add_parser("simulate", help="time integration (Dormand-Prince) to steady state")
     _model_options(sim)
     _frequency_options(sim)
@@ -186,6 +187,7 @@ def _print_table(title: str, data: dict[str, Any]) -> None:
 
 def run_point(args: argparse.Namespace) -> int:
     from clearance_hbm.point import PointOptions, solve_point
+    from continuation.arclength import ArclengthOptions
     from continuation.newton import NewtonOptions
 
     model = model_from_args(args)
@@ -193,8 +195,10 @@ def run_point(args: argparse.Namespace) -> int:
     omega, omega_rad = _omega(args, model)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sol = solve_point(model, omega_rad, settings, PointOptions(NewtonOptions(
-            method=args.method, max_iter=args.max_iter, fallback=not args.no_fallback)))
+        sol = solve_point(model, omega_rad, settings, PointOptions(
+            NewtonOptions(method=args.method, max_iter=args.max_iter,
+                          fallback=not args.no_fallback),
+            homotopy=None if args.no_fallback else ArclengthOptions()))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}

@@ -21,14 +21,14 @@ _SOLVERS: dict[tuple, NewtonSolver | PathFollower] = {}
 def _solver(hb: HarmonicBalance, options: NewtonOptions) -> NewtonSolver:
     key = (id(hb), options)
     if key not in _SOLVERS:
-        _SOLVERS[key] = NewtonSolver(hb.scaled, options)
+        _SOLVERS[key] = NewtonSolver(hb.scaled, options, hb.scaled_jacobian)
     return _SOLVERS[key]
 
 
 def _follower(hb: HarmonicBalance, options: ArclengthOptions) -> PathFollower:
     key = (id(hb), options)
     if key not in _SOLVERS:
-        _SOLVERS[key] = PathFollower(hb.scaled, options)
+        _SOLVERS[key] = PathFollower(hb.scaled, options, hb.scaled_jacobian)
     return _SOLVERS[key]
 
 
@@ -58,11 +58,11 @@ def amplitude_homotopy(model: Model, hb: HarmonicBalance, omega: float, p: np.nd
 @dataclass(frozen=True)
 class PointOptions:
     """newton : solver options. homotopy : the excitation-amplitude homotopy tried when Newton
-    from the linear guess fails. min_subharmonic_content : share of the amplitude outside the
+    from the linear guess fails (None: not tried). min_subharmonic_content : share of the amplitude outside the
     multiples of q above which a q >= 2 solution counts as a genuine sub-harmonic."""
 
     newton: NewtonOptions = NewtonOptions()
-    homotopy: ArclengthOptions = field(default_factory=ArclengthOptions)
+    homotopy: ArclengthOptions | None = field(default_factory=ArclengthOptions)
     min_subharmonic_content: float = 1e-4
 
 
@@ -124,12 +124,13 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
     sol = record(quick.solve(base, wps), "linear guess")
     if sol.converged:
         return finish(_period_one_note(sol, q))
-    start = np.zeros((model.ndof, settings.size))
-    start[:, 0] = static_equilibrium(numeric_equations(model))[0]
-    sol = record(amplitude_homotopy(model, hb, float(omega), p, start.ravel(), options.homotopy),
-                 "amplitude homotopy")
-    if sol.converged:
-        return finish(_period_one_note(sol, q))
+    if options.homotopy is not None:
+        start = np.zeros((model.ndof, settings.size))
+        start[:, 0] = static_equilibrium(numeric_equations(model))[0]
+        sol = record(amplitude_homotopy(model, hb, float(omega), p, start.ravel(),
+                                        options.homotopy), "amplitude homotopy")
+        if sol.converged:
+            return finish(_period_one_note(sol, q))
     if options.newton.fallback:
         sol = record(_solver(hb, options.newton).solve(base, wps), "fallbacks")
         if sol.converged:

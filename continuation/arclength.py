@@ -55,13 +55,20 @@ class PathResult:
 class PathFollower:
     """Follow r(x, p0 + mu dp) = 0 in (x, mu); build once per Function, call per path."""
 
-    def __init__(self, fun: ca.Function, options: ArclengthOptions = ArclengthOptions()) -> None:
+    def __init__(self, fun: ca.Function, options: ArclengthOptions = ArclengthOptions(),
+                 jacobian: ca.Function | None = None) -> None:
+        """``jacobian`` (optional): (x, p) -> (dr/dx, r) in a cheaper form than CasADi would
+        derive from ``fun``; dr/dmu is one directional derivative of ``fun`` either way."""
         x = ca.MX.sym("x", fun.size1_in(0))
         p = ca.MX.sym("p", fun.size1_in(1))
         dp = ca.MX.sym("dp", fun.size1_in(1))
-        r = fun(x, p)
-        r_mu = ca.jtimes(r, p, dp)  # dr/dmu along the path direction
-        self._rA = ca.Function("rA", [x, p, dp], [r, ca.horzcat(ca.jacobian(r, x), r_mu)])
+        if jacobian is None:
+            r = fun(x, p)
+            r_x = ca.jacobian(r, x)
+        else:
+            r_x, r = jacobian(x, p)
+        r_mu = ca.jtimes(fun(x, p), p, dp)  # dr/dmu along the path direction
+        self._rA = ca.Function("rA", [x, p, dp], [r, ca.horzcat(r_x, r_mu)])
         self.options = options
 
     def _eval(self, y: np.ndarray, p0: np.ndarray, dp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -137,10 +144,15 @@ class PathFollower:
                 t = t_ahead
                 continue
             stalls = 0
-            if (y_new[-1] - mu_end) * direction >= 0:  # crossed the end: land on mu_end
-                return self._land(y, y_new, mu_end, p0, dp, result)
-            if other_end is not None and (y_new[-1] - other_end) * direction <= 0:
-                return self._land(y, y_new, other_end, p0, dp, result)
+            end = mu_end if (y_new[-1] - mu_end) * direction >= 0 else other_end if (
+                other_end is not None and (y_new[-1] - other_end) * direction <= 0) else None
+            if end is not None:  # crossed an end: land on it, or come closer with a shorter step
+                if self._land(y, y_new, end, p0, dp, result):
+                    return result
+                step *= 0.5
+                if step < o.min_step:
+                    return result
+                continue
             if other_end is None and (y_new[-1] - mu0) * direction < -abs(mu_end - mu0):
                 result.message = f"the path turned back beyond mu = {y_new[-1]:.6g}"
                 return result
@@ -151,7 +163,8 @@ class PathFollower:
         result.message = f"stopped after {o.max_points} points at mu = {y[-1]:.6g}"
         return result
 
-    def _land(self, y0, y1, mu_end, p0, dp, result: PathResult) -> PathResult:
+    def _land(self, y0, y1, mu_end, p0, dp, result: PathResult) -> bool:
+        """Newton at fixed mu = mu_end from the interpolation between y0 and y1."""
         s = (mu_end - y0[-1]) / (y1[-1] - y0[-1])
         x = y0[:-1] + s * (y1[:-1] - y0[:-1])
         norm = float("inf")
@@ -163,7 +176,7 @@ class PathFollower:
                 result.points.append(PathPoint(x, float(mu_end), norm, k))
                 result.reached = True
                 result.message = "reached the end of the path"
-                return result
+                return True
             x = x - np.linalg.lstsq(A[:, :-1], r, rcond=None)[0]
         result.message = f"could not land on mu = {mu_end:g} (residual {norm:.3g})"
-        return result
+        return False

@@ -12,6 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Sequence
 
+import contextlib
+import os
+import sys
+
 import casadi as ca
 import numpy as np
 
@@ -24,7 +28,7 @@ _METHODS = ("newton", "kinsol")
 class NewtonOptions:
     """tol : convergence on ||r||_inf (Eq. 22); the residual is expected to be scaled.
     max_iter : iterations of each method. method : CasADi rootfinder plugin.
-    fallback : try damped Newton, then IPOPT, when the rootfinder fails."""
+    fallback : also try IPOPT least squares when the rootfinder and damped Newton fail."""
 
     tol: float = 1e-10
     max_iter: int = 50
@@ -52,15 +56,22 @@ class NewtonResult:
 class NewtonSolver:
     """Solver for one residual Function r(x, p) with x of fixed size; build once, call often."""
 
-    def __init__(self, fun: ca.Function, options: NewtonOptions = NewtonOptions()) -> None:
+    def __init__(self, fun: ca.Function, options: NewtonOptions = NewtonOptions(),
+                 jacobian: ca.Function | None = None) -> None:
+        """``jacobian`` (optional): (x, p) -> (dr/dx, r), the exact Jacobian in a cheaper form
+        than CasADi would derive from ``fun``; used by the rootfinder and the damped Newton."""
         self.fun = fun
         self.options = options
-        self._jac = fun.factory("rJ", fun.name_in(), [fun.name_out(0), f"jac:{fun.name_out(0)}:{fun.name_in(0)}"])
-        self._root = ca.rootfinder("root", options.method, fun, {
-            "abstol": options.tol, "max_iter": options.max_iter, "error_on_fail": False,
-            # divergence shows as inf/NaN iterates, which we detect on the result ourselves
-            "show_eval_warnings": False,
-        })
+        if jacobian is None:
+            jacobian = fun.factory("rJ", fun.name_in(),
+                                   [f"jac:{fun.name_out(0)}:{fun.name_in(0)}", fun.name_out(0)])
+        self._jac = jacobian
+        opts = {"abstol": options.tol, "max_iter": options.max_iter, "error_on_fail": False,
+                # divergence shows as inf/NaN iterates, which we detect on the result ourselves
+                "show_eval_warnings": False, "jacobian_function": jacobian}
+        if options.method == "kinsol":
+            opts["disable_internal_warnings"] = True
+        self._root = ca.rootfinder("root", options.method, fun, opts)
         self._nlp: ca.Function | None = None
 
     def norm(self, x: np.ndarray, p: Sequence[float]) -> float:
@@ -68,27 +79,35 @@ class NewtonSolver:
         return float(np.max(np.abs(r))) if r.size else 0.0
 
     def solve(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
+        """Rootfinder, then damped Newton from the better of its end point and x0; with
+        ``fallback`` also IPOPT least squares. The first converged result is returned."""
         x0 = np.asarray(x0, dtype=float).ravel()
         if not np.all(np.isfinite(x0)):
             raise InputError("initial guess must be finite")
         attempts = []
         result = self._rootfinder(x0, p)
         attempts.append(f"{result.method}: {result.message}")
-        if not result.converged and self.options.fallback:
-            for step in (self._damped, self._least_squares):
-                start = result.x if np.all(np.isfinite(result.x)) and \
-                    self.norm(result.x, p) < self.norm(x0, p) else x0
-                trial = step(start, p)
-                attempts.append(f"{trial.method}: {trial.message}")
-                trial.iterations += result.iterations
-                result = trial
-                if result.converged:
-                    break
+        steps = [self._damped] + ([self._least_squares] if self.options.fallback else [])
+        for step in steps:
+            if result.converged:
+                break
+            start = result.x if np.all(np.isfinite(result.x)) and \
+                result.residual_norm < self.norm(x0, p) else x0
+            trial = step(start, p)
+            attempts.append(f"{trial.method}: {trial.message}")
+            trial.iterations += result.iterations
+            result = trial
         result.attempts = attempts
         return result
 
     def _rootfinder(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
-        x = np.asarray(self._root(x0, p), dtype=float).ravel()
+        if self.options.method == "kinsol":
+            # KINSOL and CasADi's interface to it print return flags whatever the options; the
+            # outcome is in stats() and is checked on the residual below.
+            with _silenced_output():
+                x = np.asarray(self._root(x0, p), dtype=float).ravel()
+        else:
+            x = np.asarray(self._root(x0, p), dtype=float).ravel()
         stats = self._root.stats()
         iters = int(stats.get("iter_count", 0))
         norm = self.norm(x, p) if np.all(np.isfinite(x)) else float("inf")
@@ -98,7 +117,7 @@ class NewtonSolver:
 
     def _damped(self, x: np.ndarray, p: Sequence[float]) -> NewtonResult:
         x = x.copy()
-        r, J = (np.asarray(v, dtype=float) for v in self._jac(x, p))
+        J, r = (np.asarray(v, dtype=float) for v in self._jac(x, p))
         r = r.ravel()
         norm = float(np.max(np.abs(r)))
         for it in range(1, self.options.max_iter + 1):
@@ -109,7 +128,7 @@ class NewtonSolver:
             lam = 1.0
             while lam > 1e-6:
                 xt = x + lam * dx
-                rt, Jt = (np.asarray(v, dtype=float) for v in self._jac(xt, p))
+                Jt, rt = (np.asarray(v, dtype=float) for v in self._jac(xt, p))
                 rt = rt.ravel()
                 nt = float(np.max(np.abs(rt)))
                 if np.isfinite(nt) and nt < (1.0 - 1e-4 * lam) * norm:
@@ -140,3 +159,20 @@ class NewtonSolver:
         return NewtonResult(x, bool(norm <= self.options.tol), int(stats.get("iter_count", 0)),
                             norm, "ipopt-least-squares", str(stats.get("return_status", "")))
 
+
+
+@contextlib.contextmanager
+def _silenced_output():
+    """Send file descriptors 1 and 2 (where compiled code prints) to /dev/null for a moment."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)

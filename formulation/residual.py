@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 
 from . import fourier
-from .equations import Model, symbols
+from .clearance import Clearance
+from .equations import Equations, Model, symbols
 from .errors import InputError, check_int
 
 
@@ -69,7 +70,8 @@ class HarmonicBalance:
       ``RJp``   -> R, dR/da, dR/dw, dR/dp  (parameter sensitivities)
       ``scaled``-> R / s as a function of (a, [w; p; s; lam]) for CasADi's rootfinder, with
                    the harmonic excitation multiplied by lam (1 for the problem itself; the
-                   solver's amplitude homotopy starts at lam = 0, the static equilibrium).
+                   solver's amplitude homotopy starts at lam = 0, the static equilibrium);
+                   ``scaled_jacobian`` -> (dR/da / s, R / s) of the same.
     """
 
     def __init__(self, model: Model, settings: HBSettings) -> None:
@@ -90,27 +92,33 @@ class HarmonicBalance:
         w = ca.MX.sym("w")
         p, named = symbols(model)
         lam = ca.MX.sym("lam")
-        R_lam = self._expression(model, named, a, w, lam)
+        eq = model.equations(named)
+        R_lam, J_a = self._expression(eq, a, w, lam)
         R = ca.substitute(R_lam, lam, 1.0)
+        J_w = ca.jacobian(R, w)
         self.R = ca.Function("R", [a, w, p], [R], ["a", "w", "p"], ["R"])
-        self.RJ = ca.Function("RJ", [a, w, p], [R, ca.jacobian(R, a), ca.jacobian(R, w)],
-                              ["a", "w", "p"], ["R", "dR_da", "dR_dw"])
-        self.RJp = ca.Function("RJp", [a, w, p],
-                               [R, ca.jacobian(R, a), ca.jacobian(R, w), ca.jacobian(R, p)],
+        self.RJ = ca.Function("RJ", [a, w, p], [R, J_a, J_w], ["a", "w", "p"],
+                              ["R", "dR_da", "dR_dw"])
+        self.RJp = ca.Function("RJp", [a, w, p], [R, J_a, J_w, ca.jacobian(R, p)],
                                ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
         s = ca.MX.sym("s")
         wps = ca.vertcat(w, p, s, lam)
-        self.scaled = ca.Function("R_scaled", [a, wps], [R_lam / s], ["a", "wps"], ["R"])
-        self.load_scale = ca.Function("Q", [p], [ca.norm_inf(self._load(model, named))])
+        scaled = R_lam / s
+        self.scaled = ca.Function("R_scaled", [a, wps], [scaled], ["a", "wps"], ["R"])
+        # For CasADi's rootfinder (option jacobian_function): the structured dR/da of
+        # _expression instead of one AD direction per unknown through the dense AFT products.
+        self.scaled_jacobian = ca.Function("jac_R_scaled", [a, wps], [J_a / s, scaled],
+                                           ["a", "wps"], ["dR_da", "R"])
+        self.load_scale = ca.Function("Q", [p], [ca.norm_inf(self._load(eq))])
 
     def solver_parameters(self, omega: float, p: Sequence[float], lam: float = 1.0) -> np.ndarray:
         """The parameter vector [w; p; s; lam] of :attr:`scaled`."""
         p = np.asarray(p, dtype=float)
         return np.concatenate([[omega], p, [self.residual_scale(p), lam]])
 
-    def _load(self, model: Model, p: dict, lam: ca.MX | float = 1.0) -> ca.MX:
-        eq = model.equations(p)
-        H, q, n = self.settings.harmonics, self.settings.subharmonic, self.ndof
+    def _load(self, eq: Equations, lam: ca.MX | float = 1.0) -> ca.MX:
+        """Q of Eq. (13): the excitation's coefficients, harmonic order j at index j q."""
+        q, n = self.settings.subharmonic, self.ndof
         Q = {0: ca.reshape(eq.mean_load, 1, n)}
         for order, c, s in eq.harmonics:
             k = order * q
@@ -119,26 +127,34 @@ class HarmonicBalance:
         zero = ca.MX.zeros(1, n)
         return ca.vertcat(*[Q.get(i, zero) for i in range(self.settings.size)])
 
-    def _expression(self, model: Model, p: dict, a: ca.MX, w: ca.MX, lam: ca.MX) -> ca.MX:
-        eq = model.equations(p)
+    def _expression(self, eq: Equations, a: ca.MX, w: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """(R, dR/da). With A = reshape(a) and vec(X A Y') = (Y kron X) vec(A):
+
+            dR/da = nu^2 M kron Xi^2 + nu C kron Xi + K kron I
+                    + sum_e (K_e B_e w_e') kron dg_e/du_e,
+
+        g_e(u_e) = Gamma^+ f_e(Gamma u_e) the clearance's harmonic map of its own coefficient
+        vector u_e = A w_e (Eq. 19), differentiated by CasADi. This costs one derivative per
+        harmonic of each clearance instead of one per unknown of the whole chain.
+        """
         H, N, q, n = (self.settings.harmonics, self.settings.samples, self.settings.subharmonic,
                       self.ndof)
-        G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
+        size = self.settings.size
         D = fourier.derivative(H)
         D1, D2 = ca.DM(D), ca.DM(D @ D)
         nu = w / q
-        A = ca.reshape(a, self.settings.size, n)
-        linear = nu**2 * ca.mtimes([D2, A, eq.M.T]) + nu * ca.mtimes([D1, A, eq.C.T]) \
+        A = ca.reshape(a, size, n)
+        R = nu**2 * ca.mtimes([D2, A, eq.M.T]) + nu * ca.mtimes([D1, A, eq.C.T]) \
             + ca.mtimes(A, eq.K.T)
-        if eq.couplings:
-            X = ca.mtimes(G, A)  # N x n time samples
-            forces = 0
-            for c in eq.couplings:
-                u = ca.mtimes(X, _column(c.selector, n))
-                f = c.clearance.force(u, c.alpha, c.b_plus, c.b_minus)
-                forces = forces + ca.mtimes(f, c.stiffness * ca.reshape(_column(c.direction, n), 1, n))
-            linear = linear + ca.mtimes(Gp, forces)
-        return ca.vec(linear - self._load(model, p, lam))
+        J = nu**2 * ca.kron(eq.M, D2) + nu * ca.kron(eq.C, D1) + ca.kron(eq.K, ca.DM.eye(size))
+        for c in eq.couplings:
+            harmonic_map = _harmonic_map(c.clearance, H, N)
+            sel = _column(c.selector, n)
+            g, dg = harmonic_map(ca.mtimes(A, sel), c.alpha, c.b_plus, c.b_minus)
+            coupling = c.stiffness * _column(c.direction, n)
+            R = R + ca.mtimes(g, ca.reshape(coupling, 1, n))
+            J = J + ca.kron(ca.mtimes(coupling, sel.T), dg)
+        return ca.vec(R - self._load(eq, lam)), J
 
     # -- numeric helpers ------------------------------------------------------------------------
     def parameter_vector(self, model: Model) -> np.ndarray:
@@ -157,6 +173,23 @@ class HarmonicBalance:
         return np.asarray(a, dtype=float).reshape(self.ndof, self.settings.size)
 
 
+_MAPS: dict[tuple, ca.Function] = {}
+
+
+def _harmonic_map(clearance: Clearance, H: int, N: int) -> ca.Function:
+    """(u, alpha, b_plus, b_minus) -> (Gamma^+ f(Gamma u), its Jacobian in u): the AFT step of
+    Eqs. (14) and (19) for one clearance law, built once per law type and discretisation."""
+    key = (clearance.sharpness, H, N)
+    if key not in _MAPS:
+        G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
+        u = ca.MX.sym("u", fourier.size(H))
+        alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
+        g = ca.mtimes(Gp, clearance.force(ca.mtimes(G, u), alpha, bp, bm))
+        _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], [g, ca.jacobian(g, u)],
+                                 ["u", "alpha", "b_plus", "b_minus"], ["g", "dg_du"])
+    return _MAPS[key]
+
+
 def _column(v, n: int):
     if isinstance(v, (ca.MX, ca.SX)):
         return ca.reshape(v, n, 1)
@@ -164,8 +197,9 @@ def _column(v, n: int):
 
 
 def _orders(model: Model) -> tuple[int, ...]:
-    _, named = symbols(model)
-    return tuple(order for order, _, _ in model.equations(named).harmonics)
+    from .equations import numeric_equations
+
+    return tuple(order for order, _, _ in numeric_equations(model).harmonics)
 
 
 _CACHE: dict[tuple, HarmonicBalance] = {}

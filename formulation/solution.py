@@ -111,11 +111,14 @@ class HBMSolution:
         return float(np.sqrt(np.sum(amp[k % self.q != 0] ** 2) / total)) if total > 0 else 0.0
 
     def regime(self) -> Regime | None:
-        eq = numeric_equations(self.model)
-        if not eq.couplings:
-            return None
-        c = eq.couplings[0]
-        return classify(self._summary_of(c.selector @ self.coefficients), c.clearance)
+        """Impact regime of the first clearance (the primary response)."""
+        regimes = self.clearance_regimes()
+        return next(iter(regimes.values())) if regimes else None
+
+    def clearance_regimes(self) -> dict[str, Regime]:
+        """Impact regime of every clearance element, by name."""
+        return {c.name: classify(self._summary_of(c.selector @ self.coefficients), c.clearance)
+                for c in numeric_equations(self.model).couplings}
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: the CLI's ``--json`` keys."""
@@ -138,6 +141,9 @@ class HBMSolution:
             "harmonic_amplitudes": [float(v) for v in self.harmonic_amplitudes()],
             "harmonic_db": [None if not np.isfinite(v) else float(v) for v in db],
         }
+        regimes = self.clearance_regimes()
+        if len(regimes) > 1:
+            out["clearance_regimes"] = {k: r.as_dict() for k, r in regimes.items()}
         if self.model.ndof > 1:
             out["dof_names"] = list(self.model.dof_names)
             out["dof_coefficients"] = self.coefficients.tolist()

@@ -112,3 +112,13 @@ def test_simulate_json(capsys):
 def test_simulate_bad_input(capsys):
     code, _, err = run(capsys, "simulate", "--alpha", "-0.5")
     assert code == 2 and "alpha must be >= 0" in err
+
+
+def test_kinsol_output_stays_clean():
+    """KINSOL prints its flags from compiled code; the JSON on stdout must still parse."""
+    proc = subprocess.run([sys.executable, "-m", "clearance_hbm.cli", "point", "--method",
+                           "kinsol", "--omega", "0.78", "--json"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0
+    assert json.loads(proc.stdout)["converged"] is True
+    assert "WARNING" not in proc.stderr

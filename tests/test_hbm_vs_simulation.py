@@ -43,3 +43,42 @@ def test_subharmonic_q2_matches_period2_simulation():
     err = min(np.max(np.abs(sol.evaluate(t + shift) - sim.output))
               for shift in (0.0, 2 * np.pi / omega))
     assert err < 2e-4
+
+
+def _three_inertia_chain():
+    from formulation import Clearance, ClearanceSpring, Damper, Excitation, Torque, TorsionalChain
+
+    return TorsionalChain(
+        inertias=(1.0, 0.5, 2.0),
+        connections=(ClearanceSpring(0, 1, 1.0, Clearance(0.2, 0.15, 0.1), name="clutch"),
+                     Damper(0, 1, 0.06, name="d1"),
+                     ClearanceSpring(1, 2, 3.0, Clearance.symmetric(0.0, 0.05), name="gear"),
+                     Damper(1, 2, 0.1, name="d2")),
+        torques=(Torque(0, Excitation.single(0.05, 0.04), name="engine"),
+                 Torque(2, Excitation(-0.05), name="drag")))
+
+
+@pytest.mark.parametrize("Omega", [0.5, 0.9])
+def test_semidefinite_chain_with_two_clearances_matches_simulation(Omega):
+    """An asymmetric clutch and a gear backlash (alpha = 0) in one semi-definite chain."""
+    model = _three_inertia_chain()
+    omega = Omega * model.reference_frequency()
+    sol = solve_point(model, omega, HBSettings(16, 512))
+    assert sol.converged
+    sim = simulate(model, omega, initial_state=sol.state(0.0))
+    assert sim.converged and sim.period == 1
+    for h, s in zip(sol.coordinate_summaries(), sim.coordinate_summaries):
+        assert abs(h.max - s.max) < 1e-4 and abs(h.min - s.min) < 1e-4
+        assert abs(h.mean - s.mean) < 1e-4
+
+
+def test_asymmetric_sdof_matches_simulation():
+    from formulation import Clearance, Excitation, SdofModel
+
+    model = SdofModel(1.0, 0.05, 1.0, Clearance(0.25, 0.2, 0.1), Excitation.single(0.02, 0.06))
+    sol = solve_point(model, 0.8)
+    assert sol.converged and sol.regime().regime == "double_sided"
+    sim = simulate(model, 0.8, initial_state=sol.state(0.0))
+    assert sim.period == 1
+    h, s = sol.summary(), sim.summary
+    assert max(abs(h.max - s.max), abs(h.min - s.min), abs(h.mean - s.mean)) < 1e-4
