@@ -11,9 +11,11 @@ matrix whose columns are those blocks and nu = w/q,
 the collocation and projection matrices (Eqs. 11, 13), f_e evaluated at the N samples (the
 "alternating frequency/time" step of Eq. 14), Q the excitation coefficients (Eq. 13).
 
-The expression is built once from MX symbols with dense matrix products, and CasADi's automatic
-differentiation gives dR/da (Eq. 17, with Eq. 19's Gamma^+ diag(f') Gamma appearing
-automatically), dR/dw and dR/dp. Functions are cached by what changes their structure.
+The expression is built once from MX symbols with dense matrix products. CasADi's automatic
+differentiation gives the Jacobians: dR/da (Eq. 17) is assembled from the Kronecker structure of
+the linear part and CasADi's derivative of each clearance's harmonic map (Eq. 19's
+Gamma^+ diag(f') Gamma), dR/dw and dR/dp are CasADi's derivatives of the expression. Functions
+are cached by what changes their structure.
 """
 
 from __future__ import annotations
@@ -93,13 +95,17 @@ class HarmonicBalance:
         p, named = symbols(model)
         lam = ca.MX.sym("lam")
         eq = model.equations(named)
-        R_lam, J_a = self._expression(eq, a, w, lam)
-        R = ca.substitute(R_lam, lam, 1.0)
-        J_w = ca.jacobian(R, w)
-        self.R = ca.Function("R", [a, w, p], [R], ["a", "w", "p"], ["R"])
-        self.RJ = ca.Function("RJ", [a, w, p], [R, J_a, J_w], ["a", "w", "p"],
+        R_lam, J_a, J_w = self._expression(eq, a, w, lam)
+        # one graph for R and its Jacobians, evaluated at lam = 1 through a call, so that R and
+        # dR/da share the clearances' harmonic maps instead of evaluating them twice
+        full = ca.Function("RJ_lam", [a, w, p, lam], [R_lam, J_a, J_w])
+        R, J_a1, J_w1 = full(a, w, p, 1.0)
+        R_only = self._expression(eq, a, w, lam, jacobians=False)[0]
+        self.R = ca.Function("R", [a, w, p], [ca.Function("R_lam", [a, w, p, lam], [R_only])(
+            a, w, p, 1.0)], ["a", "w", "p"], ["R"])
+        self.RJ = ca.Function("RJ", [a, w, p], [R, J_a1, J_w1], ["a", "w", "p"],
                               ["R", "dR_da", "dR_dw"])
-        self.RJp = ca.Function("RJp", [a, w, p], [R, J_a, J_w, ca.jacobian(R, p)],
+        self.RJp = ca.Function("RJp", [a, w, p], [R, J_a1, J_w1, ca.jacobian(R, p)],
                                ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
         s = ca.MX.sym("s")
         wps = ca.vertcat(w, p, s, lam)
@@ -127,15 +133,17 @@ class HarmonicBalance:
         zero = ca.MX.zeros(1, n)
         return ca.vertcat(*[Q.get(i, zero) for i in range(self.settings.size)])
 
-    def _expression(self, eq: Equations, a: ca.MX, w: ca.MX, lam: ca.MX) -> tuple[ca.MX, ca.MX]:
-        """(R, dR/da). With A = reshape(a) and vec(X A Y') = (Y kron X) vec(A):
+    def _expression(self, eq: Equations, a: ca.MX, w: ca.MX, lam: ca.MX,
+                    jacobians: bool = True) -> tuple[ca.MX, ca.MX | None, ca.MX | None]:
+        """(R, dR/da, dR/dw). With A = reshape(a) and vec(X A Y') = (Y kron X) vec(A):
 
             dR/da = nu^2 M kron Xi^2 + nu C kron Xi + K kron I
                     + sum_e (K_e B_e w_e') kron dg_e/du_e,
 
         g_e(u_e) = Gamma^+ f_e(Gamma u_e) the clearance's harmonic map of its own coefficient
-        vector u_e = A w_e (Eq. 19), differentiated by CasADi. This costs one derivative per
-        harmonic of each clearance instead of one per unknown of the whole chain.
+        vector u_e = A w_e (Eqs. 14, 19), differentiated by CasADi: one derivative per harmonic
+        of each clearance rather than one per unknown of the whole chain. Only the linear part
+        depends on w, so dR/dw is CasADi's derivative of that part.
         """
         H, N, q, n = (self.settings.harmonics, self.settings.samples, self.settings.subharmonic,
                       self.ndof)
@@ -144,17 +152,22 @@ class HarmonicBalance:
         D1, D2 = ca.DM(D), ca.DM(D @ D)
         nu = w / q
         A = ca.reshape(a, size, n)
-        R = nu**2 * ca.mtimes([D2, A, eq.M.T]) + nu * ca.mtimes([D1, A, eq.C.T]) \
+        linear = nu**2 * ca.mtimes([D2, A, eq.M.T]) + nu * ca.mtimes([D1, A, eq.C.T]) \
             + ca.mtimes(A, eq.K.T)
+        R = linear
         J = nu**2 * ca.kron(eq.M, D2) + nu * ca.kron(eq.C, D1) + ca.kron(eq.K, ca.DM.eye(size))
         for c in eq.couplings:
-            harmonic_map = _harmonic_map(c.clearance, H, N)
             sel = _column(c.selector, n)
-            g, dg = harmonic_map(ca.mtimes(A, sel), c.alpha, c.b_plus, c.b_minus)
             coupling = c.stiffness * _column(c.direction, n)
-            R = R + ca.mtimes(g, ca.reshape(coupling, 1, n))
-            J = J + ca.kron(ca.mtimes(coupling, sel.T), dg)
-        return ca.vec(R - self._load(eq, lam)), J
+            out = _harmonic_map(c.clearance, H, N, jacobians).call(
+                [ca.mtimes(A, sel), c.alpha, c.b_plus, c.b_minus])
+            R = R + ca.mtimes(out[0], ca.reshape(coupling, 1, n))
+            if jacobians:
+                J = J + ca.kron(ca.mtimes(coupling, sel.T), out[1])
+        R = ca.vec(R - self._load(eq, lam))
+        if not jacobians:
+            return R, None, None
+        return R, J, ca.jacobian(ca.vec(linear), w)
 
     # -- numeric helpers ------------------------------------------------------------------------
     def parameter_vector(self, model: Model) -> np.ndarray:
@@ -176,17 +189,18 @@ class HarmonicBalance:
 _MAPS: dict[tuple, ca.Function] = {}
 
 
-def _harmonic_map(clearance: Clearance, H: int, N: int) -> ca.Function:
-    """(u, alpha, b_plus, b_minus) -> (Gamma^+ f(Gamma u), its Jacobian in u): the AFT step of
-    Eqs. (14) and (19) for one clearance law, built once per law type and discretisation."""
-    key = (clearance.sharpness, H, N)
+def _harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool) -> ca.Function:
+    """(u, alpha, b_plus, b_minus) -> Gamma^+ f(Gamma u) [and its Jacobian in u]: the AFT step
+    of Eqs. (14) and (19) for one clearance law, built once per law type and discretisation."""
+    key = (clearance.sharpness, H, N, jacobian)
     if key not in _MAPS:
         G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
         u = ca.MX.sym("u", fourier.size(H))
         alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
         g = ca.mtimes(Gp, clearance.force(ca.mtimes(G, u), alpha, bp, bm))
-        _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], [g, ca.jacobian(g, u)],
-                                 ["u", "alpha", "b_plus", "b_minus"], ["g", "dg_du"])
+        outs, names = ([g, ca.jacobian(g, u)], ["g", "dg_du"]) if jacobian else ([g], ["g"])
+        _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
+                                 ["u", "alpha", "b_plus", "b_minus"], names)
     return _MAPS[key]
 
 
