@@ -1,7 +1,8 @@
 """Foundation benchmark: build, evaluate and solve the harmonic-balance residual (one DOF).
 
 Prints, for H = 12, N = 256 on the Fig. 14 case:
-  - the time to build the residual Functions (R, RJ, RJp, scaled) for a new structure,
+  - the time to build the residual Functions (R, RJ, the solver's scaled pair) for a new
+    structure, and the parameter-sensitivity Function RJp, built on first use,
   - one evaluation of R with dR/da and dR/dw (median of many, Python call included),
   - the same quantity for two reference constructions measured in this run: a plain numpy AFT
     residual with its analytic Jacobian (Eq. 19), and a scalar SX graph,
@@ -97,6 +98,9 @@ def main() -> None:
     t = time.perf_counter()
     hb = HarmonicBalance(model, settings)
     t_build = time.perf_counter() - t
+    t = time.perf_counter()
+    hb.RJp  # built on first use
+    t_build_p = time.perf_counter() - t
 
     p = hb.parameter_vector(model)
     a = solve_point(model, 0.6, settings).coefficients.ravel()
@@ -116,6 +120,7 @@ def main() -> None:
     t_solve_res = median_time(lambda: solve_point(model, 0.686, settings), repeat=10)
     print(f"H = {H}, N = {N}, one DOF (Fig. 14 case)")
     print(f"  build residual Functions (MX)     {t_build * 1e3:8.2f} ms")
+    print(f"  build dR/dp Function (first use)  {t_build_p * 1e3:8.2f} ms")
     print(f"  build scalar SX graph (reference) {t_sx_build * 1e3:8.2f} ms")
     print(f"  R + dR/da + dR/dw, CasADi MX      {t_eval * 1e3:8.3f} ms")
     print(f"  same, plain numpy AFT (reference) {t_numpy * 1e3:8.3f} ms")

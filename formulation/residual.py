@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import casadi as ca
@@ -105,8 +106,7 @@ class HarmonicBalance:
             a, w, p, 1.0)], ["a", "w", "p"], ["R"])
         self.RJ = ca.Function("RJ", [a, w, p], [R, J_a1, J_w1], ["a", "w", "p"],
                               ["R", "dR_da", "dR_dw"])
-        self.RJp = ca.Function("RJp", [a, w, p], [R, J_a1, J_w1, ca.jacobian(R, p)],
-                               ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
+        self._sensitivity_terms = (a, w, p, R, J_a1, J_w1)
         s = ca.MX.sym("s")
         wps = ca.vertcat(w, p, s, lam)
         scaled = R_lam / s
@@ -116,6 +116,14 @@ class HarmonicBalance:
         self.scaled_jacobian = ca.Function("jac_R_scaled", [a, wps], [J_a / s, scaled],
                                            ["a", "wps"], ["dR_da", "R"])
         self.load_scale = ca.Function("Q", [p], [ca.norm_inf(self._load(eq))])
+
+    @cached_property
+    def RJp(self) -> ca.Function:
+        """(a, w, p) -> R, dR/da, dR/dw, dR/dp; built on first use (parameter sensitivities
+        cost more to build than the rest and only optimisation needs them)."""
+        a, w, p, R, J_a, J_w = self._sensitivity_terms
+        return ca.Function("RJp", [a, w, p], [R, J_a, J_w, ca.jacobian(R, p)],
+                           ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
 
     def solver_parameters(self, omega: float, p: Sequence[float], lam: float = 1.0) -> np.ndarray:
         """The parameter vector [w; p; s; lam] of :attr:`scaled`."""
