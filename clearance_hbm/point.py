@@ -11,7 +11,7 @@ from continuation.arclength import ArclengthOptions, PathFollower
 from continuation.newton import NewtonOptions, NewtonResult, NewtonSolver
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
-from formulation.initial_guess import linear_guess, static_equilibrium, subharmonic_seeds
+from formulation.initial_guess import linear_guess, mean_point, subharmonic_seeds
 from formulation.residual import HarmonicBalance, HBSettings, build_residual
 from formulation.solution import HBMSolution
 
@@ -126,7 +126,7 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
         return finish(_period_one_note(sol, q))
     if options.homotopy is not None:
         start = np.zeros((model.ndof, settings.size))
-        start[:, 0] = static_equilibrium(numeric_equations(model))[0]
+        start[:, 0] = mean_point(model)[0]
         sol = record(amplitude_homotopy(model, hb, float(omega), p, start.ravel(),
                                         options.homotopy), "amplitude homotopy")
         if sol.converged:

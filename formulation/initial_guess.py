@@ -9,6 +9,8 @@ harmonic response uses the stiffness of the stages found.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import scipy.optimize
 
@@ -25,6 +27,14 @@ def _stage_system(eq: NumericEquations, stages: list[int]) -> tuple[np.ndarray, 
         K += c.stiffness * slope * np.outer(c.direction, c.selector)
         offset += c.stiffness * off * c.direction
     return K, offset
+
+
+@lru_cache(maxsize=64)
+def mean_point(model: Model) -> tuple[np.ndarray, tuple[int, ...]]:
+    """:func:`static_equilibrium` of a model, computed once per model (values included)."""
+    x, stages = static_equilibrium(numeric_equations(model))
+    x.setflags(write=False)
+    return x, tuple(stages)
 
 
 def static_equilibrium(eq: NumericEquations) -> tuple[np.ndarray, list[int]]:
@@ -64,8 +74,8 @@ def static_equilibrium(eq: NumericEquations) -> tuple[np.ndarray, list[int]]:
 def linear_guess(model: Model, omega: float, settings: HBSettings) -> np.ndarray:
     """Coefficient vector (dof-major) of the linear-stage response at excitation frequency omega."""
     eq = numeric_equations(model)
-    x_m, stages = static_equilibrium(eq)
-    K, _ = _stage_system(eq, stages)
+    x_m, stages = mean_point(model)
+    K, _ = _stage_system(eq, list(stages))
     size, q = settings.size, settings.subharmonic
     A = np.zeros((size, eq.ndof))
     A[0] = x_m
