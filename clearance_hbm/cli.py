@@ -81,6 +81,8 @@ def _frequency_options(p: argparse.ArgumentParser) -> None:
                    help=f"excitation frequency (default {DEFAULT_OMEGA})")
     p.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
     p.add_argument("--json", action="store_true", help="machine-readable result on stdout")
+    p.add_argument("--plot", metavar="PNG", help="write the time history over one response "
+                   "period to this image file")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,6 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(sim)
     _frequency_options(sim)
     sim.add_argument("--integrator", choices=("DOP853", "RK45"), default="DOP853")
+    sim.add_argument("--harmonics", type=_integer, default=12,
+                     help="harmonics of the reported Fourier coefficients of the steady state")
+    sim.add_argument("--samples", type=_integer, default=2048,
+                     help="samples per excitation period of the recorded steady state")
     sim.add_argument("--max-periods", type=_integer, default=3000)
     sim.add_argument("--subharmonic", type=_integer, default=None,
                      help="expected period in excitation periods; the detected period is "
@@ -185,6 +191,16 @@ def _print_table(title: str, data: dict[str, Any]) -> None:
             print(f"  {k:<14}{v:.8g}" if isinstance(v, float) else f"  {k:<14}{v}")
 
 
+def _plot(path: str, t, series: dict, model, title: str) -> None:
+    from formulation.equations import numeric_equations
+
+    from clearance_hbm.plots import plot_time_history
+
+    couplings = numeric_equations(model).couplings
+    out = plot_time_history(path, t, series, couplings[0].clearance if couplings else None, title)
+    print(f"plot written to {out}", file=sys.stderr)
+
+
 def run_point(args: argparse.Namespace) -> int:
     from clearance_hbm.point import PointOptions, solve_point
     from continuation.arclength import ArclengthOptions
@@ -202,6 +218,10 @@ def run_point(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}
+    if args.plot:
+        t, values = sol.time_series(points=2048)
+        _plot(args.plot, t, {f"HBM, H = {settings.harmonics}": values}, model,
+              f"HBM at Omega = {omega:g} ({args.omega_unit}), q = {settings.subharmonic}")
     if args.json:
         print(json.dumps(data, indent=2))
     else:
@@ -234,12 +254,22 @@ def run_simulate(args: argparse.Namespace) -> int:
             print(f"\r{text}" if tty else text, end="" if tty else "\n", file=sys.stderr,
                   flush=True)
 
+    if args.harmonics < 1:
+        raise InputError(f"harmonics must be an integer >= 1 (got {args.harmonics})")
+    if args.samples < 2 * args.harmonics + 1:
+        raise InputError(f"samples must be >= 2*harmonics+1 = {2 * args.harmonics + 1} "
+                         f"(got {args.samples})")
     options = SimulationOptions(method=args.integrator, max_periods=args.max_periods,
-                                progress=progress)
+                                record_samples=args.samples, progress=progress)
     result = simulate(model, omega_rad, options=options)
     if show and tty and last[0]:
         print(file=sys.stderr)
-    data = {"omega": omega, "omega_unit": args.omega_unit, **result.as_dict()}
+    data = {"omega": omega, "omega_unit": args.omega_unit, **result.as_dict(),
+            "coefficients": [float(v) for v in result.coefficients(args.harmonics)]}
+    if args.plot:
+        _plot(args.plot, result.t - result.t0, {f"simulation, {args.integrator}": result.output},
+              model, f"Simulation at Omega = {omega:g} ({args.omega_unit}), period "
+              f"{result.period} T")
     if args.subharmonic is not None and result.period != args.subharmonic:
         print(f"note: expected period {args.subharmonic}, detected {result.period}",
               file=sys.stderr)

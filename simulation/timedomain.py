@@ -31,6 +31,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError, check_finite, check_int, check_positive
 from formulation.summary import Regime, ResponseSummary, classify, summarize
@@ -464,6 +465,16 @@ class SimulationResult:
                 "mean": s.mean, "max": s.max, "min": s.min, "rms": s.rms, "p2p": s.p2p,
                 "regime": None if self.regime is None else self.regime.regime,
                 "mean_stage": None if self.regime is None else self.regime.mean_stage}
+
+    def coefficients(self, harmonics: int = 12) -> np.ndarray:
+        """Fourier coefficients [c0, c1, s1, ..., cH, sH] of the recorded primary output, in
+        harmonics of w / period (the harmonic-balance convention with q = the detected period,
+        time measured from ``t0``), so that they compare directly with an HBM solution."""
+        harmonics = check_int("harmonics", harmonics, 1)
+        if self.output.size < 2 * harmonics + 1:
+            raise InputError(f"harmonics must be <= {(self.output.size - 1) // 2} for "
+                             f"{self.output.size} recorded samples (got {harmonics})")
+        return fourier.project(self.output, harmonics)
 
 
 def simulate(model: Model, omega: float, initial_state: np.ndarray | None = None,

@@ -122,3 +122,24 @@ def test_kinsol_output_stays_clean():
     assert proc.returncode == 0
     assert json.loads(proc.stdout)["converged"] is True
     assert "WARNING" not in proc.stderr
+
+
+def test_plots_are_written(capsys, tmp_path):
+    for command in ("point", "simulate"):
+        png = tmp_path / f"{command}.png"
+        code, _, err = run(capsys, command, "--omega", "0.9", "--plot", str(png), "--json")
+        assert code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert "plot written" in err
+
+
+def test_simulate_reports_coefficients_in_hbm_convention(capsys):
+    _, out_p, _ = run(capsys, "point", "--json", "--omega", "0.9")
+    _, out_s, _ = run(capsys, "simulate", "--json", "--omega", "0.9", "--quiet")
+    hbm, sim = json.loads(out_p)["coefficients"], json.loads(out_s)["coefficients"]
+    assert len(sim) == 25
+    assert np.max(np.abs(np.array(hbm) - np.array(sim))) < 1e-4
+
+
+def test_simulate_sample_settings_checked(capsys):
+    code, _, err = run(capsys, "simulate", "--harmonics", "20", "--samples", "30")
+    assert code == 2 and "samples must be >= 2*harmonics+1 = 41" in err
