@@ -58,8 +58,9 @@ def amplitude_homotopy(model: Model, hb: HarmonicBalance, omega: float, p: np.nd
 @dataclass(frozen=True)
 class PointOptions:
     """newton : solver options. homotopy : the excitation-amplitude homotopy tried when Newton
-    from the linear guess fails (None: not tried). min_subharmonic_content : share of the amplitude outside the
-    multiples of q above which a q >= 2 solution counts as a genuine sub-harmonic."""
+    from the linear guess fails (None: not tried). min_subharmonic_content : share of the
+    amplitude outside the multiples of q above which a q >= 2 solution counts as a genuine
+    sub-harmonic."""
 
     newton: NewtonOptions = NewtonOptions()
     homotopy: ArclengthOptions | None = field(default_factory=ArclengthOptions)
@@ -105,6 +106,8 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
                                   >= options.min_subharmonic_content)
 
     def finish(sol: HBMSolution) -> HBMSolution:
+        if sol.converged and not genuine(sol):
+            sol.note = f"no genuine period-{q} solution found; this is the period-1 solution"
         sol.iterations = iterations
         sol.message = "; ".join(([sol.note] if sol.note else []) + attempts)
         return sol
@@ -123,18 +126,18 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
             return finish(sol)
     sol = record(quick.solve(base, wps), "linear guess")
     if sol.converged:
-        return finish(_period_one_note(sol, q))
+        return finish(sol)
     if options.homotopy is not None:
         start = np.zeros((model.ndof, settings.size))
         start[:, 0] = mean_point(model)[0]
         sol = record(amplitude_homotopy(model, hb, float(omega), p, start.ravel(),
                                         options.homotopy), "amplitude homotopy")
         if sol.converged:
-            return finish(_period_one_note(sol, q))
+            return finish(sol)
     if options.newton.fallback:
         sol = record(_solver(hb, options.newton).solve(base, wps), "fallbacks")
         if sol.converged:
-            return finish(_period_one_note(sol, q))
+            return finish(sol)
     assert best is not None
     return finish(best)
 
@@ -150,8 +153,3 @@ def _half_period_shift(x: np.ndarray, hb: HarmonicBalance) -> np.ndarray:
         A[:, 2 * k] = -c * np.sin(ang) + s * np.cos(ang)
     return A.ravel()
 
-
-def _period_one_note(sol: HBMSolution, q: int) -> HBMSolution:
-    if q > 1 and sol.subharmonic_content() < 1e-8:
-        sol.note = f"no genuine period-{q} solution found; this is the period-1 solution"
-    return sol

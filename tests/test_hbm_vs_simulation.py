@@ -82,3 +82,14 @@ def test_asymmetric_sdof_matches_simulation():
     assert sim.period == 1
     h, s = sol.summary(), sim.summary
     assert max(abs(h.max - s.max), abs(h.min - s.min), abs(h.mean - s.mean)) < 1e-4
+
+
+def test_homotopy_solution_matches_simulation():
+    """Fig. 14 at Omega 0.8: Newton from the linear guess fails, the amplitude homotopy passes
+    two folds and ends at lam = -1 (the half-period-shifted problem)."""
+    model = fig14()
+    sol = solve_point(model, 0.8)
+    assert sol.converged and sol.method == "amplitude-homotopy"
+    sim = simulate(model, 0.8, initial_state=sol.state(0.0))
+    assert sim.period == 1
+    assert np.max(np.abs(sol.evaluate(sim.t - sim.t0) - sim.output)) < 2e-4

@@ -14,7 +14,7 @@ coef = st.lists(st.floats(-1, 1), min_size=9, max_size=9)
 
 def make(c, omega=0.7, q=1):
     model = fig14()
-    return HBMSolution(model, HBSettings(4, 64, q), omega, np.array([c]), True, 0, 0.0)
+    return HBMSolution(model, HBSettings(4, 128, q), omega, np.array([c]), True, 0, 0.0)
 
 
 @settings(max_examples=40, deadline=None)
@@ -75,3 +75,15 @@ def test_derivative_matrix_matches_analytic_derivative():
     d = fourier.evaluate(c, tau, 1)
     assert np.allclose(d, -0.1 * np.sin(tau) - 0.2 * np.cos(tau) - 0.8 * np.sin(2 * tau)
                        + 0.1 * np.cos(2 * tau))
+
+
+def test_half_period_shift_is_a_time_shift():
+    from clearance_hbm.point import _half_period_shift
+    from formulation import build_residual
+
+    for q in (1, 2, 3):
+        sol = make([0.1, 0.2, -0.3, 0.05, 0.01, -0.02, 0.03, 0.004, -0.001], omega=1.3, q=q)
+        hb = build_residual(sol.model, sol.settings)
+        shifted = make(_half_period_shift(sol.coefficients.ravel(), hb), omega=1.3, q=q)
+        t = np.linspace(0, 5, 11)
+        assert np.allclose(shifted.evaluate(t), sol.evaluate(t + np.pi / 1.3), atol=1e-14)
