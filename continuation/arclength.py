@@ -160,7 +160,8 @@ class PathFollower:
             y, t = y_new, t_new
             result.points.append(PathPoint(y[:-1].copy(), float(y[-1]), norm, k))
             step = min(o.max_step, step * (1.5 if k <= 3 else 1.0 if k <= 6 else 0.6))
-        result.message = f"stopped after {o.max_points} points at mu = {y[-1]:.6g}"
+        result.message = (f"stopped after {len(result.points)} points and {result.evaluations} "
+                          f"evaluations at mu = {y[-1]:.6g}")
         return result
 
     def _land(self, y0, y1, mu_end, p0, dp, result: PathResult) -> bool:

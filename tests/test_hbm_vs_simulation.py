@@ -85,8 +85,8 @@ def test_asymmetric_sdof_matches_simulation():
 
 
 def test_homotopy_solution_matches_simulation():
-    """Fig. 14 at Omega 0.8: Newton from the linear guess fails, the amplitude homotopy passes
-    two folds and ends at lam = -1 (the half-period-shifted problem)."""
+    """Fig. 14 at Omega 0.8: Newton from the linear guess fails; the amplitude homotopy turns
+    back at a fold and ends at lam = -1 (the half-period-shifted problem)."""
     model = fig14()
     sol = solve_point(model, 0.8)
     assert sol.converged and sol.method == "amplitude-homotopy"
