@@ -17,14 +17,13 @@ import time
 import warnings
 from typing import Any, Sequence
 
-from formulation.cases import CASES, INFERRED, get_case
-from formulation.errors import InputError
+from formulation.cases import CASES, FIG14, INFERRED, get_case
+from formulation.errors import InputError, check_nonnegative, check_positive
 from formulation.model_io import load_model
 from formulation.models import SdofModel
 from formulation.residual import HBSettings
 
-# Fig. 14 of the paper: the default case when no model is given.
-DEFAULTS = {"zeta": 0.025, "alpha": 0.25, "b": 0.1745, "Fm": 0.05, "Fp": 0.01}
+DEFAULTS = FIG14  # the paper's Fig. 14 case when no model is given
 DEFAULT_OMEGA = 0.6
 
 
@@ -151,15 +150,10 @@ def _sdof_from_flags(f: dict[str, float]) -> SdofModel:
             raise InputError(f"give --{a} or --{b.replace('_', '-')}, not both")
     if ("b_plus" in f) != ("b_minus" in f):
         raise InputError("an asymmetric clearance needs both --b-plus and --b-minus")
-    I, K = f.get("I", 1.0), f.get("K", 1.0)
-    if I <= 0:
-        raise InputError(f"I must be > 0 (got {I:g})")
-    if K <= 0:
-        raise InputError(f"K must be > 0 (got {K:g})")
-    zeta = f.get("zeta", None if "C" in f else DEFAULTS["zeta"])
-    C = f["C"] if "C" in f else 2.0 * zeta * math.sqrt(K * I)
-    if zeta is not None and zeta < 0:
-        raise InputError(f"zeta must be >= 0 (got {zeta:g})")
+    # I, K and zeta enter C = 2 zeta sqrt(K I) before the model validates them
+    I, K = check_positive("I", f.get("I", 1.0)), check_positive("K", f.get("K", 1.0))
+    C = f["C"] if "C" in f else 2.0 * check_nonnegative(
+        "zeta", f.get("zeta", DEFAULTS["zeta"])) * math.sqrt(K * I)
     alpha = f.get("alpha", DEFAULTS["alpha"])
     sharp = f.get("sharpness")
     if "b_plus" in f:

@@ -19,9 +19,13 @@ from .models import SdofModel
 B_10_DEG = 0.1745  # 10 degrees, as the paper rounds it
 
 
-def fig14(alpha: float = 0.25, b: float = B_10_DEG) -> SdofModel:
+#: Fig. 14 / Table 4, normalised (stated in the paper); also the command line's default case.
+FIG14 = {"zeta": 0.025, "alpha": 0.25, "b": B_10_DEG, "Fm": 0.05, "Fp": 0.01}
+
+
+def fig14(alpha: float = FIG14["alpha"], b: float = FIG14["b"]) -> SdofModel:
     """Fig. 14 / Table 4 (stated): zeta 0.025, alpha 0.25, b 10 deg, F_m 0.05, F_p 0.01."""
-    return SdofModel.normalised(zeta=0.025, alpha=alpha, b=b, Fm=0.05, Fp=0.01)
+    return SdofModel.normalised(**{**FIG14, "alpha": alpha, "b": b})
 
 
 def fig15(alpha: float = 0.25) -> SdofModel:
