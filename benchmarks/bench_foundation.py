@@ -99,7 +99,7 @@ def main() -> None:
     hb = HarmonicBalance(model, settings)
     t_build = time.perf_counter() - t
     t = time.perf_counter()
-    hb.RJp  # built on first use
+    _ = hb.RJp  # built on first use
     t_build_p = time.perf_counter() - t
 
     p = hb.parameter_vector(model)

@@ -225,7 +225,8 @@ class TorsionalChain:
     def structure_key(self) -> tuple:
         conns = tuple(
             (type(e).__name__, e.i, e.j,
-             (e.clearance.is_symmetric, e.clearance.sharpness) if isinstance(e, ClearanceSpring) else None)
+             (e.clearance.is_symmetric, e.clearance.sharpness)
+            if isinstance(e, ClearanceSpring) else None)
             for e in self.connections)
         torques = tuple((t.at, t.excitation.orders) for t in self.torques)
         return ("chain", len(self.inertias), conns, torques)
@@ -251,7 +252,8 @@ class TorsionalChain:
             else:
                 K = mine.pop("K", e.K)
                 conns.append(replace(e, K=K, clearance=e.clearance.with_values(mine)))
-        torques = [replace(t, excitation=t.excitation.with_values(own(t.name))) for t in self.torques]
+        torques = [replace(t, excitation=t.excitation.with_values(own(t.name)))
+                   for t in self.torques]
         return replace(self, inertias=inertias, connections=tuple(conns), torques=tuple(torques))
 
     # -- equations ------------------------------------------------------------------------------

@@ -61,7 +61,8 @@ class Excitation:
     def phase_name(order: int, prefix: str = "phi") -> str:
         return prefix if order == 1 else f"{prefix}{order}"
 
-    def parameter_values(self, mean: str = "Tm", amp: str = "Tp", phase: str = "phi") -> dict[str, float]:
+    def parameter_values(self, mean: str = "Tm", amp: str = "Tp",
+                         phase: str = "phi") -> dict[str, float]:
         values = {mean: self.mean}
         for h in self.harmonics:
             values[self.amplitude_name(h.order, amp)] = h.amplitude

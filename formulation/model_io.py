@@ -105,7 +105,8 @@ def _clearance(table: dict, where: str) -> Clearance:
         if "b_plus" in table or "b_minus" in table:
             raise InputError(f"{where}: give 'b' or 'b_plus'/'b_minus', not both")
         return Clearance.symmetric(alpha, _number(table, "b", where), sharp)
-    return Clearance(alpha, _number(table, "b_plus", where), _number(table, "b_minus", where), sharp)
+    return Clearance(alpha, _number(table, "b_plus", where), _number(table, "b_minus", where),
+                     sharp)
 
 
 def _harmonics(table: dict, where: str, amp_key: str = "Tp", phase_key: str = "phi",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import casadi as ca
 import numpy as np
@@ -18,8 +18,12 @@ from .equations import Coupling, Equations
 from .errors import InputError, check_finite, check_nonnegative, check_positive
 from .excitation import Excitation, Harmonic
 
+if TYPE_CHECKING:
+    from .chain import TorsionalChain
 
-def _split(values: Mapping[str, float], clearance: Clearance, own: tuple[str, ...]) -> tuple[dict, dict, dict]:
+
+def _split(values: Mapping[str, float], clearance: Clearance,
+           own: tuple[str, ...]) -> tuple[dict, dict, dict]:
     """Sort parameter changes into the model's own fields, the clearance's and the excitation's."""
     mine, clr, exc = {}, {}, {}
     clearance_names = set(clearance.parameter_values())

@@ -81,7 +81,8 @@ def test_bad_input_one_line_and_exit_2(capsys, argv, message):
 
 def test_bad_toml_key(capsys, tmp_path):
     f = tmp_path / "m.toml"
-    f.write_text('model = "sdof"\nalpha = 0.2\nb = 0.1\nzeta = 0.02\nFm = 0.05\nFp = 0.01\nbeta = 3\n')
+    f.write_text('model = "sdof"\nalpha = 0.2\nb = 0.1\nzeta = 0.02\nFm = 0.05\nFp = 0.01\n'
+                 'beta = 3\n')
     code, _, err = run(capsys, "point", str(f))
     assert code == 2 and "unknown key(s) beta" in err and len(err.strip().splitlines()) == 1
 

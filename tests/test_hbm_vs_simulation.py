@@ -6,7 +6,7 @@ import pytest
 from clearance_hbm.point import solve_point
 from formulation import HBSettings
 from formulation.cases import fig12, fig14
-from simulation import SimulationOptions, simulate
+from simulation import simulate
 
 
 @pytest.mark.parametrize("Omega", [0.6, 0.686, 0.9])

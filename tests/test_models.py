@@ -35,7 +35,8 @@ def test_asymmetric_clearance_stages():
 def test_smoothed_law_tends_to_exact():
     d = np.linspace(-1, 1, 101)
     exact = Clearance.symmetric(0.2, 0.3).force(d)
-    errs = [np.max(np.abs(Clearance.symmetric(0.2, 0.3, s).force(d) - exact)) for s in (10, 100, 1000)]
+    errs = [np.max(np.abs(Clearance.symmetric(0.2, 0.3, s).force(d) - exact))
+            for s in (10, 100, 1000)]
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-3
 
 
@@ -79,7 +80,8 @@ def test_with_parameters_round_trip():
 
 
 def test_two_dof_reduction_eq5():
-    two = TwoDofModel(3.0, 1.0, 0.2, 2.0, Clearance.symmetric(0.3, 0.1), Excitation.single(0.6, 0.9))
+    two = TwoDofModel(3.0, 1.0, 0.2, 2.0, Clearance.symmetric(0.3, 0.1),
+                      Excitation.single(0.6, 0.9))
     red = two.reduce()
     I = 3.0 / 4.0
     assert math.isclose(red.I, I)

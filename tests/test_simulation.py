@@ -89,7 +89,7 @@ def test_free_vibration_events_energy_period_and_extremes(alpha, bp, ratio, reac
     run = integrate(model, 1.0, np.array([0.0, v0]), 0.0, cycles * exact["period"],
                     SimulationOptions(rtol=1e-12), dense=True, watch=np.ones((1, 1)))
     # every transition is located on the boundary it crosses
-    for _, _, stage, y in run.transitions:
+    for _, _, _stage, y in run.transitions:
         edge = bp if y[0] > 0 else -bm
         assert abs(y[0] - edge) <= 1e-12 * max(bp, bm)
     assert 4 * cycles - 1 <= run.n_events <= 4 * cycles
