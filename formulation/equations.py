@@ -76,6 +76,9 @@ class Model(Protocol):
     def output_selector(self) -> np.ndarray:
         """Row picking the primary response (the first clearance's relative displacement)."""
 
+    def reference_frequency(self) -> float:
+        """w_r of the dimensionless frequency Omega = w / w_r (sqrt(K/I) for Eq. 6)."""
+
 
 @dataclass(frozen=True)
 class NumericEquations:

@@ -162,13 +162,49 @@ class TwoDofModel:
         return SdofModel(inertia, self.C, self.K, self.clearance, Excitation(mean, harmonics))
 
     def to_chain(self) -> "TorsionalChain":
-        """The full semi-definite model as a chain (relative coordinate th1 - th2)."""
+        """The full semi-definite model as a chain (relative coordinate th1 - th2).
+
+        Its parameters, which are this model's too: I1, I2, clutch.K, clutch.alpha, clutch.b
+        (or clutch.b_plus/b_minus), damper.c, engine.Tm, engine.Tp, engine.phi, ..., drag.Tm.
+        """
         from .chain import ClearanceSpring, Damper, Torque, TorsionalChain
 
         return TorsionalChain(
-            inertias=(self.I1, self.I2),
+            inertias=(self.I1, self.I2), inertia_names=("I1", "I2"),
             connections=(ClearanceSpring(0, 1, self.K, self.clearance, name="clutch"),
                          Damper(0, 1, self.C, name="damper")),
             torques=(Torque(0, self.excitation, name="engine"),
                      Torque(1, Excitation(-self.drag_torque), name="drag")),
         )
+
+    # -- Model protocol, through the chain ------------------------------------------------------
+    @property
+    def ndof(self) -> int:
+        return 1
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return self.to_chain().dof_names
+
+    def parameters(self) -> dict[str, float]:
+        return self.to_chain().parameters()
+
+    def structure_key(self) -> tuple:
+        return ("two_dof",) + self.to_chain().structure_key()
+
+    def equations(self, p: Mapping[str, Any]) -> Equations:
+        return self.to_chain().equations(p)
+
+    def output_selector(self) -> np.ndarray:
+        return self.to_chain().output_selector()
+
+    def reference_frequency(self) -> float:
+        """sqrt(K/I), I = I1 I2/(I1+I2): w_r of the reduced model (Eq. 5)."""
+        return math.sqrt(self.K * (self.I1 + self.I2) / (self.I1 * self.I2))
+
+    def with_parameters(self, **values: float) -> "TwoDofModel":
+        chain = self.to_chain().with_parameters(**values)
+        clutch, damper = chain.connections
+        engine, drag = chain.torques
+        return TwoDofModel(chain.inertias[0], chain.inertias[1], damper.c, clutch.K,
+                           clutch.clearance, engine.excitation, -drag.excitation.mean)

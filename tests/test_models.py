@@ -184,3 +184,15 @@ phase = 1.0
 """)
     m = load_model(f)
     assert m.parameters()["torque0.Tp3"] == 0.05 and m.parameters()["clearance0.b_minus"] == 0.2
+
+
+def test_every_model_kind_follows_the_protocol(tmp_path):
+    from formulation import Model
+
+    f = tmp_path / "two.toml"
+    f.write_text('model = "two_dof"\nI1 = 2.0\nI2 = 2.0\nC = 0.05\nK = 1.0\nalpha = 0.25\n'
+                 'b = 0.1745\nTm = 0.05\nTp = 0.02\n')
+    for m in (get_case("fig14"), clutch_rig(), load_model(f)):
+        assert isinstance(m, Model)
+        assert m.reference_frequency() > 0 and len(m.dof_names) == m.ndof
+        assert m.with_parameters(**m.parameters()) == m

@@ -42,3 +42,16 @@ def test_reduced_hbm_matches_full_absolute_simulation():
                     t_eval=t_eval, max_step=T / 200)
     delta = res.y[0] - res.y[1]
     assert np.max(np.abs(delta - sol.evaluate(t_eval))) < 1e-4
+
+
+def test_two_dof_model_is_a_model():
+    """The 2-dof dataclass can be solved directly, changed by parameter name, and its
+    reference frequency is that of the reduced model."""
+    assert np.isclose(TWO.reference_frequency(), TWO.reduce().reference_frequency())
+    assert np.isclose(TWO.reference_frequency(), TWO.to_chain().reference_frequency())
+    direct = solve_point(TWO, 0.9)
+    assert np.allclose(direct.output_coefficients, solve_point(TWO.reduce(), 0.9)
+                       .output_coefficients, atol=1e-12)
+    changed = TWO.with_parameters(**{"clutch.b": 0.2, "I2": 3.0, "drag.Tm": -0.04})
+    assert isinstance(changed, TwoDofModel)
+    assert (changed.clearance.b_plus, changed.I2, changed.drag_torque) == (0.2, 3.0, 0.04)
