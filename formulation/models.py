@@ -206,5 +206,8 @@ class TwoDofModel:
         chain = self.to_chain().with_parameters(**values)
         clutch, damper = chain.connections
         engine, drag = chain.torques
+        drag_torque = -drag.excitation.mean
+        # T_D = T_m stays implicit while the two still agree
+        keep = self.drag is None and drag_torque == engine.excitation.mean
         return TwoDofModel(chain.inertias[0], chain.inertias[1], damper.c, clutch.K,
-                           clutch.clearance, engine.excitation, -drag.excitation.mean)
+                           clutch.clearance, engine.excitation, None if keep else drag_torque)
