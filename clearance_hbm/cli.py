@@ -98,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     point.add_argument("--max-iter", type=_integer, default=50, help="Newton iterations per try")
     point.add_argument("--no-fallback", action="store_true",
                        help="Newton from the initial guess only: no amplitude homotopy, no "
-                            "IPOPT least squares")
+                            "simulated guess, no IPOPT least squares")
     sim = sub.add_parser("simulate", help="time integration (Dormand-Prince) to steady state")
     _model_options(sim)
     _frequency_options(sim)
@@ -208,7 +208,8 @@ def run_point(args: argparse.Namespace) -> int:
         sol = solve_point(model, omega_rad, settings, PointOptions(
             NewtonOptions(method=args.method, max_iter=args.max_iter,
                           fallback=not args.no_fallback),
-            homotopy=None if args.no_fallback else ArclengthOptions()))
+            homotopy=None if args.no_fallback else ArclengthOptions(),
+            simulation_guess=not args.no_fallback))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}

@@ -9,6 +9,7 @@ import numpy as np
 
 from continuation.arclength import ArclengthOptions, PathFollower
 from continuation.newton import NewtonOptions, NewtonResult, NewtonSolver
+from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
 from formulation.initial_guess import linear_guess, mean_point, subharmonic_seeds
@@ -57,13 +58,18 @@ def amplitude_homotopy(model: Model, hb: HarmonicBalance, omega: float, p: np.nd
 
 @dataclass(frozen=True)
 class PointOptions:
-    """newton : solver options. homotopy : the excitation-amplitude homotopy tried when Newton
-    from the linear guess fails (None: not tried). min_subharmonic_content : share of the
-    amplitude outside the multiples of q above which a q >= 2 solution counts as a genuine
-    sub-harmonic."""
+    """Options of :func:`solve_point`.
+
+    newton : solver options. homotopy : the excitation-amplitude homotopy tried when Newton from
+    the linear guess fails (None: not tried). simulation_guess : then start Newton from the
+    Fourier coefficients of a simulated steady state, if it has period q (slower, about a
+    second, but it finds the stable orbit the other guesses can miss). min_subharmonic_content :
+    share of the amplitude outside the multiples of q above which a q >= 2 solution counts as a
+    genuine sub-harmonic."""
 
     newton: NewtonOptions = NewtonOptions()
     homotopy: ArclengthOptions | None = field(default_factory=ArclengthOptions)
+    simulation_guess: bool = True
     min_subharmonic_content: float = 1e-4
 
 
@@ -75,8 +81,8 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
     Tries, in order: Newton (CasADi rootfinder) from ``initial`` or from the linear stage of the
     mean point (:func:`formulation.initial_guess.linear_guess`); for q >= 2 first from seeded
     sub-harmonic guesses, keeping the first genuine sub-harmonic; a homotopy in the excitation
-    amplitude from the static equilibrium; and last the fallbacks of ``options.newton``
-    (damped Newton, IPOPT least squares). The result says which converged, or that none did.
+    amplitude from the static equilibrium; the Fourier coefficients of a simulated steady state;
+    and last IPOPT least squares. The result's message lists the attempts.
     """
     if isinstance(omega, bool) or not isinstance(omega, (int, float, np.floating)) or \
             not math.isfinite(omega) or omega <= 0:
@@ -134,12 +140,29 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
                                         options.homotopy), "amplitude homotopy")
         if sol.converged:
             return finish(sol)
+    if options.simulation_guess:
+        guess = simulated_guess(model, float(omega), settings)
+        if guess is not None:
+            sol = record(quick.solve(guess, wps), "simulated steady state")
+            if sol.converged:
+                return finish(sol)
     if options.newton.fallback:
         sol = record(_solver(hb, options.newton).solve(base, wps), "fallbacks")
         if sol.converged:
             return finish(sol)
     assert best is not None
     return finish(best)
+
+
+def simulated_guess(model: Model, omega: float, settings: HBSettings) -> np.ndarray | None:
+    """Coefficients of the steady state reached by time integration from rest, if its period is
+    q excitation periods (else None)."""
+    from simulation import SimulationOptions, simulate
+
+    sim = simulate(model, omega, options=SimulationOptions(max_periods=1000))
+    if sim.period != settings.subharmonic:
+        return None
+    return fourier.project(sim.x, settings.harmonics).ravel()
 
 
 def _half_period_shift(x: np.ndarray, hb: HarmonicBalance) -> np.ndarray:

@@ -93,3 +93,14 @@ def test_homotopy_solution_matches_simulation():
     sim = simulate(model, 0.8, initial_state=sol.state(0.0))
     assert sim.period == 1
     assert np.max(np.abs(sol.evaluate(sim.t - sim.t0) - sim.output)) < 2e-4
+
+
+def test_simulated_guess_rescues_a_hard_point():
+    """Fig. 12 at Omega 0.38: neither the linear guess nor the homotopy converge; Newton from
+    the simulated steady state does, and the HBM orbit then agrees with that steady state."""
+    model = fig12(0.25)
+    sol = solve_point(model, 0.38)
+    assert sol.converged and "simulated steady state" in sol.message
+    sim = simulate(model, 0.38)
+    h, s = sol.summary(), sim.summary
+    assert max(abs(h.max - s.max), abs(h.min - s.min), abs(h.mean - s.mean)) < 5e-4
