@@ -196,3 +196,12 @@ def test_every_model_kind_follows_the_protocol(tmp_path):
         assert isinstance(m, Model)
         assert m.reference_frequency() > 0 and len(m.dof_names) == m.ndof
         assert m.with_parameters(**m.parameters()) == m
+
+
+@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
+def test_every_example_solves(path):
+    from clearance_hbm.point import solve_point
+
+    model = load_model(path)
+    omega = 0.8 * model.reference_frequency()
+    assert solve_point(model, omega).converged
