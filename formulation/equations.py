@@ -132,12 +132,12 @@ def _numeric_cached(model: Model) -> NumericEquations:
     p, named = symbols(model)
     eq = model.equations(named)
     n = eq.ndof
-    outs = [eq.M, eq.C, eq.K, _vec(eq.mean_load, n)]
+    outs = [eq.M, eq.C, eq.K, column(eq.mean_load, n)]
     for c in eq.couplings:
-        outs += [_vec(c.selector, n), _vec(c.direction, n), c.stiffness, c.alpha, c.b_plus,
+        outs += [column(c.selector, n), column(c.direction, n), c.stiffness, c.alpha, c.b_plus,
                  c.b_minus]
     for _, a, b in eq.harmonics:
-        outs += [_vec(a, n), _vec(b, n)]
+        outs += [column(a, n), column(b, n)]
     fun = ca.Function("terms", [p], [ca.MX(o) if not isinstance(o, ca.MX) else o for o in outs])
     vals = [np.array(v) for v in fun.call([list(model.parameters().values())])]
     M, C, K, mean = vals[0], vals[1], vals[2], vals[3].ravel()
@@ -159,7 +159,8 @@ def _numeric_cached(model: Model) -> NumericEquations:
     return NumericEquations(M, C, K, tuple(couplings), mean, tuple(harmonics))
 
 
-def _vec(v: Any, n: int) -> Any:
+def column(v: Any, n: int) -> Any:
+    """An (n, 1) CasADi column from a symbolic vector or numbers (selectors are numeric)."""
     if isinstance(v, (ca.MX, ca.SX, ca.DM)):
         return ca.reshape(v, n, 1)
     return ca.DM(np.asarray(v, dtype=float).reshape(n, 1))

@@ -30,7 +30,7 @@ import numpy as np
 
 from . import fourier
 from .clearance import Clearance
-from .equations import Equations, Model, symbols
+from .equations import Equations, Model, column, symbols
 from .errors import InputError, check_int
 
 
@@ -165,8 +165,8 @@ class HarmonicBalance:
         R = linear
         J = nu**2 * ca.kron(eq.M, D2) + nu * ca.kron(eq.C, D1) + ca.kron(eq.K, ca.DM.eye(size))
         for c in eq.couplings:
-            sel = _column(c.selector, n)
-            coupling = c.stiffness * _column(c.direction, n)
+            sel = column(c.selector, n)
+            coupling = c.stiffness * column(c.direction, n)
             out = _harmonic_map(c.clearance, H, N, jacobians).call(
                 [ca.mtimes(A, sel), c.alpha, c.b_plus, c.b_minus])
             R = R + ca.mtimes(out[0], ca.reshape(coupling, 1, n))
@@ -210,12 +210,6 @@ def _harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool) -> ca.Fu
         _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
                                  ["u", "alpha", "b_plus", "b_minus"], names)
     return _MAPS[key]
-
-
-def _column(v, n: int):
-    if isinstance(v, (ca.MX, ca.SX)):
-        return ca.reshape(v, n, 1)
-    return ca.DM(np.asarray(v, dtype=float).reshape(n, 1))
 
 
 def _orders(model: Model) -> tuple[int, ...]:
