@@ -79,7 +79,9 @@ class HarmonicBalance:
 
     def __init__(self, model: Model, settings: HBSettings) -> None:
         H, N, q = settings.harmonics, settings.samples, settings.subharmonic
-        for order in _orders(model):
+        p, named = symbols(model)
+        eq = model.equations(named)
+        for order, _, _ in eq.harmonics:
             if order * q > H:
                 raise InputError(f"harmonics must be >= {order * q} to hold excitation order "
                                  f"{order} with subharmonic={q} (got {H})")
@@ -93,9 +95,7 @@ class HarmonicBalance:
 
         a = ca.MX.sym("a", self.nvar)
         w = ca.MX.sym("w")
-        p, named = symbols(model)
         lam = ca.MX.sym("lam")
-        eq = model.equations(named)
         R_lam, J_a, J_w = self._expression(eq, a, w, lam)
         # one graph for R and its Jacobians, evaluated at lam = 1 through a call, so that R and
         # dR/da share the clearances' harmonic maps instead of evaluating them twice
@@ -210,12 +210,6 @@ def _harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool) -> ca.Fu
         _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
                                  ["u", "alpha", "b_plus", "b_minus"], names)
     return _MAPS[key]
-
-
-def _orders(model: Model) -> tuple[int, ...]:
-    from .equations import numeric_equations
-
-    return tuple(order for order, _, _ in numeric_equations(model).harmonics)
 
 
 _CACHE: dict[tuple, HarmonicBalance] = {}
