@@ -9,12 +9,11 @@ before it is called converged.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Sequence
-
 import contextlib
 import os
 import sys
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -101,12 +100,10 @@ class NewtonSolver:
         return result
 
     def _rootfinder(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
-        if self.options.method == "kinsol":
-            # KINSOL and CasADi's interface to it print return flags whatever the options; the
-            # outcome is in stats() and is checked on the residual below.
-            with _silenced_output():
-                x = np.asarray(self._root(x0, p), dtype=float).ravel()
-        else:
+        # KINSOL and CasADi's interface to it print return flags whatever the options; the
+        # outcome is in stats() and is checked on the residual below.
+        quiet = _silenced_output() if self.options.method == "kinsol" else contextlib.nullcontext()
+        with quiet:
             x = np.asarray(self._root(x0, p), dtype=float).ravel()
         stats = self._root.stats()
         iters = int(stats.get("iter_count", 0))
@@ -158,7 +155,6 @@ class NewtonSolver:
         norm = self.norm(x, p)
         return NewtonResult(x, bool(norm <= self.options.tol), int(stats.get("iter_count", 0)),
                             norm, "ipopt-least-squares", str(stats.get("return_status", "")))
-
 
 
 @contextlib.contextmanager

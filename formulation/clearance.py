@@ -83,6 +83,11 @@ class Clearance:
         outside = 0.5 * (upper + absval(upper)) + 0.5 * (lower - absval(lower))
         return alpha * d + (1.0 - alpha) * outside
 
+    def potential(self, d: float) -> float:
+        """Phi(d) with Phi' = f_s and Phi(0) = 0, for the exact law (used for the statics)."""
+        up, lo = max(d - self.b_plus, 0.0), min(d + self.b_minus, 0.0)
+        return 0.5 * self.alpha * d * d + 0.5 * (1.0 - self.alpha) * (up * up + lo * lo)
+
     def slope(self, d: np.ndarray) -> np.ndarray:
         """df_s/dd (numpy), alpha in the first stage and 1 outside (exact law)."""
         d = np.asarray(d, dtype=float)

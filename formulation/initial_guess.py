@@ -3,8 +3,8 @@
 For Eq. (6) the mean point is delta_m = F_m/alpha when it stays in the first stage
 (F_m <= alpha b) and delta_m = F_m + (1 - alpha) b in the second; the harmonic part is the linear
 response with the stiffness of that stage. For chains the same is done element by element: the
-static equilibrium of the piecewise-linear system is found by iterating on the stages, and the
-harmonic response uses the stiffness of the stages found.
+static equilibrium of the piecewise-linear system is the minimum of its convex potential, and
+the harmonic response uses the stiffness of the stages it sits in.
 """
 
 from __future__ import annotations
@@ -51,10 +51,8 @@ def static_equilibrium(eq: NumericEquations) -> tuple[np.ndarray, list[int]]:
         g = eq.K @ x - eq.mean_load
         for c in eq.couplings:
             u = float(c.selector @ x)
-            law = c.clearance
-            up, lo = max(u - law.b_plus, 0.0), min(u + law.b_minus, 0.0)
-            v += c.stiffness * (0.5 * law.alpha * u * u + 0.5 * (1.0 - law.alpha) * (up**2 + lo**2))
-            g = g + c.stiffness * float(law.force(u)) * c.direction
+            v += c.stiffness * c.clearance.potential(u)
+            g = g + c.stiffness * float(c.clearance.force(u)) * c.direction
         return v, g
 
     # K is symmetric for chains and sdof models; the potential exists because the couplings

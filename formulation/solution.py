@@ -123,7 +123,8 @@ class HBMSolution:
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: the CLI's ``--json`` keys."""
         s = self.summary()
-        reg = self.regime()
+        regimes = self.clearance_regimes()
+        reg = next(iter(regimes.values())) if regimes else None
         db = self.harmonic_db()
         out: dict[str, Any] = {
             "omega_rad_s": self.omega,
@@ -141,7 +142,6 @@ class HBMSolution:
             "harmonic_amplitudes": [float(v) for v in self.harmonic_amplitudes()],
             "harmonic_db": [None if not np.isfinite(v) else float(v) for v in db],
         }
-        regimes = self.clearance_regimes()
         if len(regimes) > 1:
             out["clearance_regimes"] = {k: r.as_dict() for k, r in regimes.items()}
         if self.model.ndof > 1:

@@ -205,3 +205,15 @@ def test_every_example_solves(path):
     model = load_model(path)
     omega = 0.8 * model.reference_frequency()
     assert solve_point(model, omega).converged
+
+
+def test_clearance_potential_integrates_the_law():
+    c = Clearance(0.3, 0.2, 0.1)
+    d = np.linspace(-0.5, 0.6, 2201)
+    phi = np.array([c.potential(x) for x in d])
+    # Phi is piecewise quadratic, so central differences give Phi' = f_s exactly inside a stage
+    h = d[1] - d[0]
+    inside = (np.abs(d - 0.2) > 1.5 * h) & (np.abs(d + 0.1) > 1.5 * h)
+    inside[[0, -1]] = False
+    assert np.allclose(np.gradient(phi, d)[inside], c.force(d)[inside], atol=1e-12)
+    assert c.potential(0.0) == 0.0
