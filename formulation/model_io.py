@@ -25,8 +25,16 @@ Three kinds, chosen by ``model``:
     [[spring]]     between = [1, 2]  k = 19600
     [[damper]]     between = [0, "ground"]  c = 0.1
     [[torque]]     at = 0  mean = 0.2  amplitude = 1.1  (order, phase; or [[torque.harmonic]])
+    connection_order = ["clutch", "clutch_damping", "spline"]   # optional, see below
 
-Unknown keys are errors, never silently ignored.
+The connections are built springs first, then dampers, then clearances, unless
+``connection_order`` (every connection's name once) gives their order in the model; that order
+is what :func:`model_to_dict` writes for a chain built otherwise, so that a saved model reloads
+equal (same structure key, same parameter vector order).
+
+Unknown keys are errors, never silently ignored. :func:`model_to_dict` is the inverse of
+:func:`model_from_dict`: it writes every value as given (C rather than zeta, T rather than F),
+so a round trip through JSON (which writes floats by repr) is exact.
 """
 
 from __future__ import annotations
@@ -184,7 +192,7 @@ def _between(t: dict, where: str) -> tuple[int, int | None]:
 def _chain(d: dict) -> TorsionalChain:
     where = "chain model"
     _check_keys(d, {"model", "inertias", "inertia_names", "spring", "damper", "clearance",
-                    "torque"}, where)
+                    "torque", "connection_order"}, where)
     inertias = d.get("inertias")
     if not isinstance(inertias, list) or not inertias:
         raise InputError(f"{where} needs 'inertias', a list of positive numbers")
@@ -220,4 +228,109 @@ def _chain(d: dict) -> TorsionalChain:
                                          _number(t, "phase", w, 0.0)))
         torques.append(Torque(at, Excitation(_number(t, "mean", w, 0.0), tuple(harmonics)),
                               name=t.get("name", "")))
+    if "connection_order" in d:
+        conns = _reorder(conns, d["connection_order"], where)
     return TorsionalChain(inertias, tuple(conns), tuple(torques), names)
+
+
+def _reorder(conns: list, order: Any, where: str) -> list:
+    """Connections in the order named by ``connection_order`` (all of them named, each once)."""
+    by_name = {c.name: c for c in conns}
+    if (not isinstance(order, list) or any(not isinstance(n, str) for n in order)
+            or "" in by_name or len(by_name) != len(conns)
+            or sorted(order) != sorted(by_name)):
+        raise InputError(f"{where}: 'connection_order' must list every connection's name once "
+                         f"(connections: {', '.join(sorted(by_name))}; got {order!r})")
+    return [by_name[n] for n in order]
+
+
+# -- the inverse: models to TOML-shaped dicts ---------------------------------------------------
+def model_to_dict(model: Any) -> dict[str, Any]:
+    """The TOML-shaped dict :func:`model_from_dict` reads back to an equal model.
+
+    Used to store the model beside saved results (``response.json``); values are written as
+    stored in the model (no zeta/F conversions), so nothing is rounded on the way.
+    """
+    if isinstance(model, SdofModel):
+        out: dict[str, Any] = {"model": "sdof", "I": model.I, "K": model.K, "C": model.C}
+        out.update(_clearance_dict(model.clearance))
+        out["Tm"] = model.excitation.mean
+        out.update(_harmonics_dict(model.excitation.harmonics))
+        return out
+    if isinstance(model, TwoDofModel):
+        out = {"model": "two_dof", "I1": model.I1, "I2": model.I2, "K": model.K, "C": model.C}
+        out.update(_clearance_dict(model.clearance))
+        out["Tm"] = model.excitation.mean
+        out.update(_harmonics_dict(model.excitation.harmonics))
+        if model.drag is not None:
+            out["drag"] = model.drag
+        return out
+    if isinstance(model, TorsionalChain):
+        return _chain_dict(model)
+    raise InputError(f"cannot write a model of type {type(model).__name__}; "
+                     "known: SdofModel, TwoDofModel, TorsionalChain")
+
+
+def _clearance_dict(c: Clearance) -> dict[str, Any]:
+    out: dict[str, Any] = {"alpha": c.alpha}
+    if c.is_symmetric:
+        out["b"] = c.b_plus
+    else:
+        out["b_plus"], out["b_minus"] = c.b_plus, c.b_minus
+    if c.sharpness is not None:
+        out["sharpness"] = c.sharpness
+    return out
+
+
+def _harmonic_table(h: Harmonic) -> dict[str, Any]:
+    return {"order": h.order, "amplitude": h.amplitude, "phase": h.phase}
+
+
+def _harmonics_dict(harmonics: tuple[Harmonic, ...]) -> dict[str, Any]:
+    """Tp/phi for a leading first-order harmonic (the paper's form), the rest as [[harmonic]];
+    the reader puts Tp first, so the order of the harmonics is kept."""
+    out: dict[str, Any] = {}
+    rest = list(harmonics)
+    if rest and rest[0].order == 1:
+        out["Tp"], out["phi"] = rest[0].amplitude, rest[0].phase
+        rest = rest[1:]
+    if rest:
+        out["harmonic"] = [_harmonic_table(h) for h in rest]
+    return out
+
+
+def _chain_dict(chain: TorsionalChain) -> dict[str, Any]:
+    out: dict[str, Any] = {"model": "chain", "inertias": list(chain.inertias),
+                           "inertia_names": list(chain.inertia_names)}
+    tables: dict[str, list] = {"spring": [], "damper": [], "clearance": []}
+    for e in chain.connections:
+        t: dict[str, Any] = {"name": e.name, "between": [e.i, "ground" if e.j is None else e.j]}
+        if isinstance(e, Spring):
+            t["k"] = e.k
+            tables["spring"].append(t)
+        elif isinstance(e, Damper):
+            t["c"] = e.c
+            tables["damper"].append(t)
+        else:
+            t["K"] = e.K
+            t.update(_clearance_dict(e.clearance))
+            tables["clearance"].append(t)
+    out.update({kind: rows for kind, rows in tables.items() if rows})
+    torques = []
+    for tq in chain.torques:
+        t = {"name": tq.name, "at": tq.at, "mean": tq.excitation.mean}
+        harmonics = tq.excitation.harmonics
+        if harmonics:
+            first = harmonics[0]
+            t.update({"amplitude": first.amplitude, "order": first.order, "phase": first.phase})
+            if len(harmonics) > 1:
+                t["harmonic"] = [_harmonic_table(h) for h in harmonics[1:]]
+        torques.append(t)
+    if torques:
+        out["torque"] = torques
+    # the reader's default order is springs, dampers, clearances; say so when the model differs
+    default = [t["name"] for kind in ("spring", "damper", "clearance") for t in tables[kind]]
+    order = [e.name for e in chain.connections]
+    if order != default:
+        out["connection_order"] = order
+    return out

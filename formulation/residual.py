@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from . import fourier
-from .clearance import Clearance
+from .aft import harmonic_map
 from .equations import Equations, Model, column, symbols
 from .errors import InputError, check_int
 
@@ -42,11 +42,14 @@ class HBSettings:
     samples : N, time samples per base period for the AFT step; N >= 2H+1 is required and
         N >= 10 (2H+1) recommended for the nonsmooth clearance (the kink falls between samples).
     subharmonic : q, the period of the sought response in excitation periods.
+    kink_correction : correct the AFT quadrature at every transition crossing of an exact
+        clearance (:mod:`formulation.aft`); False gives the plain rectangle rule of Eq. (14).
     """
 
     harmonics: int = 12
     samples: int = 256
     subharmonic: int = 1
+    kink_correction: bool = True
 
     def __post_init__(self) -> None:
         H = check_int("harmonics", self.harmonics, 1)
@@ -58,6 +61,8 @@ class HBSettings:
         object.__setattr__(self, "harmonics", H)
         object.__setattr__(self, "samples", N)
         object.__setattr__(self, "subharmonic", q)
+        if not isinstance(self.kink_correction, bool):
+            raise InputError(f"kink_correction must be True or False (got {self.kink_correction!r})")
 
     @property
     def size(self) -> int:
@@ -107,6 +112,7 @@ class HarmonicBalance:
         self.RJ = ca.Function("RJ", [a, w, p], [R, J_a1, J_w1], ["a", "w", "p"],
                               ["R", "dR_da", "dR_dw"])
         self._sensitivity_terms = (a, w, p, R, J_a1, J_w1)
+        self._equations = eq
         s = ca.MX.sym("s")
         wps = ca.vertcat(w, p, s, lam)
         scaled = R_lam / s
@@ -124,6 +130,37 @@ class HarmonicBalance:
         a, w, p, R, J_a, J_w = self._sensitivity_terms
         return ca.Function("RJp", [a, w, p], [R, J_a, J_w, ca.jacobian(R, p)],
                            ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
+
+    @cached_property
+    def hill(self) -> ca.Function:
+        """(a, w, p) -> Delta0, Delta1, Delta2: the Hill matrices of Eqs. (25)-(27), built on
+        first use by symbolic linearisation.
+
+        The variational equation about a solution, M y'' + C y' + K_t(t) y = 0, is solved by
+        y = e^(lambda t) sum_k (c_k cos k nu t + s_k sin k nu t); d/dt then acts on the
+        coefficients as nu Xi + lambda I. Its residual is the harmonic-balance residual with nu Xi
+        replaced by nu Xi + lambda I, linearised in the coefficients. That Jacobian is a quadratic
+        polynomial in lambda, lambda^2 Delta2 + lambda Delta1 + Delta0, and CasADi gives its
+        coefficients as derivatives in lambda at lambda = 0. Delta0 is dR/da of the residual itself
+        (Eq. 17); the clearance's tangent stiffness enters only there.
+        """
+        a, w, p, _, J_a, _ = self._sensitivity_terms
+        eq = self._equations
+        H, q, n = self.settings.harmonics, self.settings.subharmonic, self.ndof
+        size = self.settings.size
+        lam = ca.MX.sym("lam")
+        nu = w / q
+        Dl = nu * ca.DM(fourier.derivative(H)) + lam * ca.DM.eye(size)
+        A = ca.reshape(a, size, n)
+        shifted = ca.vec(ca.mtimes([Dl, Dl, A, eq.M.T]) + ca.mtimes([Dl, A, eq.C.T]))
+        J_shift = ca.jacobian(shifted, a)
+        d1 = ca.jacobian(ca.vec(J_shift), lam)
+        d2 = ca.jacobian(d1, lam)
+        at0 = ca.Function("hill_lam", [a, w, p, lam], [ca.reshape(d1, self.nvar, self.nvar),
+                                                       0.5 * ca.reshape(d2, self.nvar, self.nvar)])
+        D1, D2 = at0(a, w, p, 0.0)
+        return ca.Function("hill", [a, w, p], [J_a, D1, D2], ["a", "w", "p"],
+                           ["Delta0", "Delta1", "Delta2"])
 
     def solver_parameters(self, omega: float, p: Sequence[float], lam: float = 1.0) -> np.ndarray:
         """The parameter vector [w; p; s; lam] of :attr:`scaled`."""
@@ -167,7 +204,7 @@ class HarmonicBalance:
         for c in eq.couplings:
             sel = column(c.selector, n)
             coupling = c.stiffness * column(c.direction, n)
-            out = _harmonic_map(c.clearance, H, N, jacobians).call(
+            out = harmonic_map(c.clearance, H, N, jacobians, self.settings.kink_correction).call(
                 [ca.mtimes(A, sel), c.alpha, c.b_plus, c.b_minus])
             R = R + ca.mtimes(out[0], ca.reshape(coupling, 1, n))
             if jacobians:
@@ -192,24 +229,6 @@ class HarmonicBalance:
     def coefficients(self, a: np.ndarray) -> np.ndarray:
         """(ndof, 2H+1) view of the unknown vector."""
         return np.asarray(a, dtype=float).reshape(self.ndof, self.settings.size)
-
-
-_MAPS: dict[tuple, ca.Function] = {}
-
-
-def _harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool) -> ca.Function:
-    """(u, alpha, b_plus, b_minus) -> Gamma^+ f(Gamma u) [and its Jacobian in u]: the AFT step
-    of Eqs. (14) and (19) for one clearance law, built once per law type and discretisation."""
-    key = (clearance.sharpness, H, N, jacobian)
-    if key not in _MAPS:
-        G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
-        u = ca.MX.sym("u", fourier.size(H))
-        alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
-        g = ca.mtimes(Gp, clearance.force(ca.mtimes(G, u), alpha, bp, bm))
-        outs, names = ([g, ca.jacobian(g, u)], ["g", "dg_du"]) if jacobian else ([g], ["g"])
-        _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
-                                 ["u", "alpha", "b_plus", "b_minus"], names)
-    return _MAPS[key]
 
 
 _CACHE: dict[tuple, HarmonicBalance] = {}

@@ -19,6 +19,10 @@ The steady state is found from the Poincare map y_k = y(t0 + k T), T = 2 pi / w,
 the smallest p with y_k = y_(k-p); the state is then polished by a Newton step on the p-period
 map (whose Jacobian also gives the Floquet multipliers) and one period p T is recorded, with the
 extremes located as zero-velocity events rather than read off the sample grid.
+
+The same segment loop can carry the variational equations Phi' = A(t) Phi along (``variational``
+in :func:`_run`), which gives the exact Jacobian of the period map that
+:mod:`simulation.shooting` uses; see there why Phi needs no jump at a transition.
 """
 
 from __future__ import annotations
@@ -104,8 +108,12 @@ class _System:
         self.smooth = [i for i, c in enumerate(eq.couplings) if not c.clearance.exact]
         bounds = [max(c.b_plus, c.b_minus) for c in eq.couplings]
         self.xscale = max(bounds) if bounds else 1.0
-        self.atol = np.concatenate([np.full(n, options.atol * self.xscale),
-                                    np.full(n, options.atol * self.xscale * omega)])
+        # The state's natural scale D: displacements by the largest transition, velocities by
+        # that times w. Phi is integrated as Phi D, whose columns are responses to perturbations
+        # of one scale unit and so take the state's own absolute tolerance.
+        self.scale = np.concatenate([np.full(n, self.xscale), np.full(n, self.xscale * omega)])
+        self.atol = options.atol * self.scale
+        self.atol_variational = np.concatenate([self.atol, np.repeat(self.atol, 2 * n)])
         Minv = np.linalg.inv(eq.M)
         self._Minv = Minv
         self._MK = Minv @ eq.K
@@ -144,7 +152,16 @@ class _System:
             self._linear[stages] = (A, c)
         return self._linear[stages]
 
-    def rhs(self, stages: tuple[int, ...]) -> Callable[[float, np.ndarray], np.ndarray]:
+    def rhs(self, stages: tuple[int, ...], variational: bool = False
+            ) -> Callable[[float, np.ndarray], np.ndarray]:
+        """Right-hand side with the exact clearances frozen in ``stages``.
+
+        With ``variational`` the state is (y, vec(Z)), Z = Phi D (2n x 2n, row-major), and
+        Z' = A(t) Z is integrated alongside: A is the frozen stage's constant matrix, minus the
+        force slopes of the smoothed clearances at the current state.
+        """
+        if variational:
+            return self._variational_rhs(stages)
         A, c = self.linear_part(stages)
         harm, smooth, n = self._harm, self._smooth_terms, self.n
 
@@ -155,6 +172,26 @@ class _System:
             for sel, Bm, law in smooth:
                 dy[n:] -= Bm * law.force(sel @ y[:n])
             return dy
+
+        return f
+
+    def _variational_rhs(self, stages: tuple[int, ...]
+                         ) -> Callable[[float, np.ndarray], np.ndarray]:
+        A, c = self.linear_part(stages)
+        harm, smooth, n = self._harm, self._smooth_terms, self.n
+        m = 2 * n
+
+        def f(t: float, y: np.ndarray) -> np.ndarray:
+            z, Z = y[:m], y[m:].reshape(m, m)
+            dz = A @ z + c
+            dZ = A @ Z
+            for w, a, b in harm:
+                dz = dz + a * math.cos(w * t) + b * math.sin(w * t)
+            for sel, Bm, law in smooth:
+                u = sel @ z[:n]
+                dz[n:] -= Bm * law.force(u)
+                dZ[n:] -= np.outer(Bm, law.slope(u) * (sel @ Z[:n]))
+            return np.concatenate([dz, dZ.ravel()])
 
         return f
 
@@ -219,7 +256,8 @@ class Integration:
 
     ``transitions`` lists (t, coupling index, new stage, state) of every located stage change;
     ``stationary[i]`` holds (times, values) where watch row i has zero velocity, i.e. the
-    interior extremes of ``row . x``.
+    interior extremes of ``row . x``. ``jacobian`` is d state / d state0 (2n x 2n) when the
+    variational equations were integrated, else None.
     """
 
     state: np.ndarray
@@ -228,6 +266,7 @@ class Integration:
     transitions: list
     trajectory: Trajectory | None = None
     stationary: tuple = field(default_factory=tuple)
+    jacobian: np.ndarray | None = None
 
 
 def _event(fun: Callable, terminal: bool, direction: float) -> Callable:
@@ -263,26 +302,37 @@ def _transition_events(system: _System, stages: tuple[int, ...], y: np.ndarray
 
 
 def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
-         watch: np.ndarray | None) -> Integration:
-    """Segment loop behind :func:`integrate`: one solve_ivp call per frozen-stage segment."""
+         watch: np.ndarray | None, variational: bool = False) -> Integration:
+    """Segment loop behind :func:`integrate`: one solve_ivp call per frozen-stage segment.
+
+    With ``variational`` the state transition matrix Phi(t1, t0) is integrated along (see
+    :meth:`_System.rhs`) and returned as ``jacobian``; it is carried unchanged from one segment
+    into the next (the saltation matrix is the identity, see :mod:`simulation.shooting`). The
+    events read only the first 2n entries, so they fire exactly as without it; the dense output,
+    if asked for, then holds the augmented state.
+    """
     opts, n = system.options, system.n
+    m = 2 * n
+    atol = system.atol_variational if variational else system.atol
     # Zero velocity of each exact clearance's displacement: an extremum found beyond the current
     # stage means the motion crossed a transition and came back within one step, which the
     # sign-change test on step ends cannot see (see the rescue below).
     rows_c = np.array([system.couplings[i].selector for i in system.exact]).reshape(-1, n)
     rows_w = np.zeros((0, n)) if watch is None else np.atleast_2d(np.asarray(watch, float))
     rows = np.vstack([rows_c, rows_w])
-    stat_events = [_event(lambda t, y, r=r: r @ y[n:], False, 0.0) for r in rows]
+    stat_events = [_event(lambda t, y, r=r: r @ y[n:m], False, 0.0) for r in rows]
     watch_t: list[list] = [[] for _ in rows_w]
     watch_u: list[list] = [[] for _ in rows_w]
     starts, ends, pieces, transitions = [], [], [], []
     t, y = t0, np.array(y0, dtype=float)
-    stages = system.stages_at(y, t)
+    if variational:
+        y = np.concatenate([y, np.diag(system.scale).ravel()])  # Z = Phi D, Phi(t0) = I
+    stages = system.stages_at(y[:m], t)
     stalled = 0
     while t < t1:
         trans = _transition_events(system, stages, y)
-        rhs = system.rhs(stages)
-        sol = solve_ivp(rhs, (t, t1), y, method=opts.method, rtol=opts.rtol, atol=system.atol,
+        rhs = system.rhs(stages, variational)
+        sol = solve_ivp(rhs, (t, t1), y, method=opts.method, rtol=opts.rtol, atol=atol,
                         events=[e for e, _, _ in trans] + stat_events, dense_output=dense)
         if sol.status < 0:
             raise RuntimeError(f"integration failed at t = {sol.t[-1]:.6g}: {sol.message}")
@@ -290,7 +340,7 @@ def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
         hit = None
         if sol.status == 1:
             hit = next(j for j in range(len(trans)) if sol.t_events[j].size)
-        missed = _missed_excursion(system, stages, sol, len(trans), rows_c, t_end)
+        missed = _missed_excursion(system, stages, sol, len(trans), rows_c, t_end, variational)
         if missed is not None:
             t_end, y_end, k, side, sol = missed
             hit = None
@@ -314,16 +364,19 @@ def _run(system: _System, y0: np.ndarray, t0: float, t1: float, dense: bool,
             raise RuntimeError(f"event location stalled at t = {t:.12g}: repeated transitions "
                                "at a grazing point")
         t, y = t_end, y_end
-        new = system.enter(k, y, t, stages, side)
+        # Phi carries over unchanged: f_s is continuous, so the field is too (saltation = I).
+        new = system.enter(k, y[:m], t, stages, side)
         stages = stages[:k] + (new,) + stages[k + 1:]
-        transitions.append((t, system.exact[k], new, y))
+        transitions.append((t, system.exact[k], new, y[:m]))
     traj = Trajectory(np.array(starts), np.array(ends), tuple(pieces)) if dense and pieces else None
     stationary = tuple((np.array(a), np.array(b)) for a, b in zip(watch_t, watch_u))
-    return Integration(y, t, len(transitions), transitions, traj, stationary)
+    jacobian = y[m:].reshape(m, m) / system.scale if variational else None  # Phi = Z D^-1
+    return Integration(y[:m], t, len(transitions), transitions, traj, stationary, jacobian)
 
 
 def _missed_excursion(system: _System, stages: tuple[int, ...], sol: Any, n_trans: int,
-                      rows_c: np.ndarray, t_end: float) -> tuple | None:
+                      rows_c: np.ndarray, t_end: float, variational: bool = False
+                      ) -> tuple | None:
     """First transition crossed and re-crossed within one step, located on the dense output.
 
     Returns (t_cross, state, clearance k, side, sol cut at t_cross) or None.
@@ -357,8 +410,9 @@ def _missed_excursion(system: _System, stages: tuple[int, ...], sol: Any, n_tran
         # crossing is inside the step from ta: redo just that step, same size, with dense output.
         tb = sol.t[min(ia + 1, sol.t.size - 1)]
         opts = system.options
-        dense = solve_ivp(system.rhs(stages), (ta, tb), sol.y[:, ia], method=opts.method,
-                          rtol=opts.rtol, atol=system.atol, first_step=tb - ta,
+        atol = system.atol_variational if variational else system.atol
+        dense = solve_ivp(system.rhs(stages, variational), (ta, tb), sol.y[:, ia],
+                          method=opts.method, rtol=opts.rtol, atol=atol, first_step=tb - ta,
                           dense_output=True).sol
     g = lambda t: rows_c[k] @ dense(t)[:n] - b
     if g(ta) * g(tm) > 0.0:
@@ -581,15 +635,34 @@ def _polish(system: _System, y: np.ndarray, ts: float, p: int, change: float
     return (z, after, multipliers) if after < before else (y, change, multipliers)
 
 
-def _record(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
-            options: SimulationOptions, period: int | None, converged: bool, k: int,
-            message: str, n_events: int, change: float,
-            multipliers: np.ndarray | None = None) -> SimulationResult:
+@dataclass(frozen=True, eq=False)
+class _Orbit:
+    """One recorded stretch of motion: uniform samples, summaries with located extremes."""
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    output: np.ndarray
+    summary: ResponseSummary
+    coordinate_summaries: list[ResponseSummary]
+    regime: Regime | None
+    n_events: int
+    trajectory: Trajectory | None
+
+
+def _record_orbit(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
+                  samples: int) -> _Orbit:
+    """Integrate p excitation periods from (ts, y) with dense output and summarise them.
+
+    ``samples`` uniform samples per excitation period (end point excluded). The extremes of the
+    primary output and of every coordinate are the located zero-velocity events (and the
+    samples), not the sample grid's maxima, so that they do not depend on ``samples``.
+    """
     n, T = system.n, system.period
     out_row = np.asarray(model.output_selector(), dtype=float).reshape(n)
     watch = np.vstack([out_row, np.eye(n)])
     run = _run(system, y, ts, ts + p * T, True, watch)
-    N = options.record_samples * p
+    N = samples * p
     t = ts + np.arange(N) * (p * T / N)
     Y = run.trajectory(t)
     x, v = Y[:n], Y[n:]
@@ -604,5 +677,14 @@ def _record(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
     main = summary(out_row @ x, run.stationary[0])
     coords = [summary(x[i], run.stationary[1 + i]) for i in range(n)]
     regime = classify(main, system.couplings[0].clearance) if system.couplings else None
-    return SimulationResult(system.omega, period, converged, k, message, t, x, v, out_row @ x, ts,
-                            y, main, regime, coords, n_events + run.n_events, change, multipliers)
+    return _Orbit(t, x, v, out_row @ x, main, coords, regime, run.n_events, run.trajectory)
+
+
+def _record(model: Model, system: _System, y: np.ndarray, ts: float, p: int,
+            options: SimulationOptions, period: int | None, converged: bool, k: int,
+            message: str, n_events: int, change: float,
+            multipliers: np.ndarray | None = None) -> SimulationResult:
+    o = _record_orbit(model, system, y, ts, p, options.record_samples)
+    return SimulationResult(system.omega, period, converged, k, message, o.t, o.x, o.v, o.output,
+                            ts, y, o.summary, o.regime, o.coordinate_summaries,
+                            n_events + o.n_events, change, multipliers)

@@ -1,0 +1,113 @@
+"""The AFT step of one clearance: its harmonic map u -> Gamma^+ f(Gamma u) (Eqs. 14, 19),
+with a kink correction of the quadrature for the exact law.
+
+Gamma^+ f(Gamma u) is the rectangle rule on N samples for the Fourier integrals of f(x(tau)).
+For a smooth periodic integrand the rule is spectrally accurate, but the exact law has a slope
+jump of (1 - alpha) where x(tau) crosses a transition, and each crossing at tau* = tau_i + theta h
+(h = 2 pi / N, 0 <= theta < 1) leaves an error that the Euler-Maclaurin formula gives to leading
+order as
+
+    integral - h sum_i g(tau_i) = (h^2 / 2) [g'] B2(theta),   B2(theta) = theta^2 - theta + 1/6,
+
+[g'] = (1 - alpha) |x'(tau*)| phi_k(tau*) the jump of the integrand's slope (phi_k = 1, cos k tau or
+sin k tau; a crossing of -b_minus enters with the opposite sign). The error is O(h^2) and, worse
+for path following, it jumps every time a crossing passes a sample, so the uncorrected residual
+is only piecewise smooth in the coefficients and its solution curves zig-zag in w wherever they
+run steeply (the narrow overhangs of super-harmonic resonances; at N = 256 such a zig-zag shows
+as spurious fold pairs). Adding the term above with theta and x' from the linear interpolation
+between the two samples around each crossing removes the jump to first order: the residual
+becomes continuously differentiable across sample crossings, and the leading error drops from
+O(h^2) to O(h^3) (tested in tests/test_aft.py against adaptive quadrature of the exact law).
+The smoothed law (``sharpness``) has no kink and is left as it is.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from . import fourier
+from .clearance import Clearance
+
+_MAPS: dict[tuple, ca.Function] = {}
+
+
+def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
+                 kink_correction: bool = True) -> ca.Function:
+    """(u, alpha, b_plus, b_minus) -> Gamma^+ f(Gamma u) [and its Jacobian in u]; built once per
+    law type and discretisation. ``kink_correction`` applies to the exact law only."""
+    correct = bool(kink_correction) and clearance.exact
+    key = (clearance.sharpness, H, N, jacobian, correct)
+    if key not in _MAPS:
+        G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
+        u = ca.MX.sym("u", fourier.size(H))
+        alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
+        x = ca.mtimes(G, u)
+        g = ca.mtimes(Gp, clearance.force(x, alpha, bp, bm))
+        if correct:
+            kink, kink_jac = _kink_terms(x, alpha, bp, bm, H, N, jacobian)
+            g = g + kink
+        outs, names = [g], ["g"]
+        if jacobian:
+            if correct:
+                # written out (Eq. 19 plus the kink terms' derivative): CasADi's own derivative
+                # of the kink terms costs ten times the residual
+                slope = alpha + (1.0 - alpha) * ((x > bp) + (x < -bm))
+                inner = ca.repmat(slope, 1, G.shape[1]) * G + kink_jac
+                dg = ca.mtimes(Gp, inner)
+            else:
+                dg = ca.jacobian(g, u)
+            outs, names = [g, dg], ["g", "dg_du"]
+        _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
+                                 ["u", "alpha", "b_plus", "b_minus"], names)
+    return _MAPS[key]
+
+
+def _kink_terms(x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
+                jacobian: bool) -> tuple[ca.MX, ca.MX | None]:
+    """The leading Euler-Maclaurin term of every transition crossing (module docstring), and
+    its Jacobian in the coefficients if asked.
+
+    Per sample interval i with a crossing: theta = s_i / (s_i - s_(i+1)), s = x - level, the
+    slope |x_(i+1) - x_i| / h, c = sign slope B2(theta), and the term
+    Gamma' (c (1 - theta)) + Gamma_next' (c theta) (phi_k(tau*) interpolated linearly).
+    """
+    h = 2.0 * np.pi / N
+    G = fourier.basis(H, fourier.sample_times(N))
+    weights = np.full(fourier.size(H), 2.0 / N)
+    weights[0] = 1.0 / N
+    roll = np.roll(np.arange(N), -1)
+    Gn = G[roll]
+    GT, GnT, Gd, Gnd = ca.DM(G.T), ca.DM(Gn.T), ca.DM(G), ca.DM(Gn)
+    P = ca.DM(ca.Sparsity.triplet(N, N, list(range(N)), [int(r) for r in roll]), 1.0)  # x_(i+1)
+    x_next = ca.mtimes(P, x)
+    d = x - x_next
+    slope = ca.fabs(d) / h  # |x'| between the samples
+    size = G.shape[1]
+    e1 = e2 = 0
+    e1x = e1n = e2x = e2n = 0
+    for level, sign in ((bp, 1.0), (-bm, -1.0)):
+        s, s_next = x - level, x_next - level
+        cross = s * s_next < 0
+        dd = ca.if_else(cross, d, 1.0)
+        theta = ca.if_else(cross, s / dd, 0.0)
+        B2 = theta**2 - theta + 1.0 / 6.0
+        c = ca.if_else(cross, sign * slope * B2, 0.0)
+        e1, e2 = e1 + c * (1.0 - theta), e2 + c * theta
+        if jacobian:
+            on = ca.if_else(cross, 1.0, 0.0)
+            th_x, th_n = -on * s_next / dd**2, on * s / dd**2
+            sg = on * ca.sign(d) / h
+            dB2 = 2.0 * theta - 1.0
+            c_x = sign * (sg * B2 + slope * dB2 * th_x) * on
+            c_n = sign * (-sg * B2 + slope * dB2 * th_n) * on
+            e1x, e1n = e1x + c_x * (1.0 - theta) - c * th_x, e1n + c_n * (1.0 - theta) - c * th_n
+            e2x, e2n = e2x + c_x * theta + c * th_x, e2n + c_n * theta + c * th_n
+    k = (1.0 - alpha) * 0.5 * h
+    term = k * ca.DM(weights) * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2))
+    if not jacobian:
+        return term, None
+    rows = lambda v: ca.repmat(v, 1, size)
+    # Gamma_next' M = Gamma' (P' M): the second product folds into the first
+    inner = rows(e1x) * Gd + rows(e1n) * Gnd + ca.mtimes(P.T, rows(e2x) * Gd + rows(e2n) * Gnd)
+    return term, k * inner
