@@ -126,7 +126,7 @@ def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: floa
     for i in order:
         li = lam[i]
         copy = False
-        for k, j in enumerate(chosen):
+        for j in chosen:
             shift = (li.imag - lam[j].imag) / nu
             if abs(li.real - lam[j].real) <= 1e-6 * scale and abs(shift - round(shift)) <= tol:
                 copy = True

@@ -62,7 +62,8 @@ class HBSettings:
         object.__setattr__(self, "samples", N)
         object.__setattr__(self, "subharmonic", q)
         if not isinstance(self.kink_correction, bool):
-            raise InputError(f"kink_correction must be True or False (got {self.kink_correction!r})")
+            raise InputError("kink_correction must be True or False "
+                             f"(got {self.kink_correction!r})")
 
     @property
     def size(self) -> int:
