@@ -46,11 +46,11 @@ class ContinuationOptions:
 
     step: float = 0.01
     min_step: float = 1e-7
-    max_step: float = 0.05
+    max_step: float = 0.1
     tol: float = 1e-10
     max_corrections: int = 8
     target_corrections: int = 3
-    max_angle: float = 0.15
+    max_angle: float = 0.25
     max_displacement: float = 0.5
     corner_step: float = 1e-5
     growth: float = 2.0
@@ -79,6 +79,7 @@ class ContinuationPoint:
     corrections: int
     residual: float
     arclength: float
+    jacobian: np.ndarray | None = None  # [dR/da, dR/dw] (unscaled y) at the point
 
     @property
     def w(self) -> float:
@@ -166,8 +167,8 @@ class Continuation:
         [w_min, w_max] (the last point lands on the bound), the step falls below ``min_step``, or
         ``max_points`` are recorded; :attr:`message` then says which.
 
-        The start direction is ``tangent`` (scaled, e.g. a bifurcating direction) if given, else
-        the tangent oriented so that w moves with the sign of ``direction``. The caller may stop
+        The start tangent is oriented along ``tangent`` (scaled, e.g. a bifurcating direction) if
+        given, else so that w moves with the sign of ``direction``. The caller may stop
         the iteration at any point.
         """
         o = self.options
@@ -183,11 +184,12 @@ class Continuation:
             if t[-1] * direction < 0:
                 t = -t
         else:
-            t = np.asarray(tangent, float) / np.linalg.norm(tangent)
+            t = self._null_vector(Jz0, np.asarray(tangent, float))
         z = y0 / self.scale
         s = 0.0
         count = 1
-        yield ContinuationPoint(y0.copy(), t.copy(), 0, float(np.max(np.abs(r0))), s)
+        yield ContinuationPoint(y0.copy(), t.copy(), 0, float(np.max(np.abs(r0))), s,
+                                Jz0 / self.scale)
         h = o.step if step is None else float(step)
         zmin, zmax = w_min / self.scale[-1], w_max / self.scale[-1]
         while count < o.max_points:
@@ -233,7 +235,7 @@ class Continuation:
             s += float(np.linalg.norm(z_new - z))
             z, t = z_new, t_new
             count += 1
-            yield ContinuationPoint(z * self.scale, t.copy(), k, norm, s)
+            yield ContinuationPoint(z * self.scale, t.copy(), k, norm, s, Jz / self.scale)
             factor = min(o.growth, np.sqrt(o.target_corrections / max(k, 1)),
                          0.5 * o.max_angle / max(angle, 1e-12))
             h = float(np.clip(h * max(factor, 0.5), o.min_step, o.max_step))
@@ -245,7 +247,7 @@ class Continuation:
         """The point between ``a`` and ``b`` where the continuous ``test`` changes sign (g_a,
         g_b its values there), by the Illinois variant of regula falsi in the step length from
         ``a`` along its tangent; every trial point is corrected onto the branch."""
-        h_b = float(a.tangent @ (b.y - a.y) / self.scale)
+        h_b = float(a.tangent @ ((b.y - a.y) / self.scale))
         if not h_b > 0 or not g_a * g_b < 0:
             return None
         lo, hi, g_lo, g_hi = 0.0, h_b, g_a, g_b
@@ -261,7 +263,7 @@ class Continuation:
                 return best
             z, k, norm, Jz = trial
             pt = ContinuationPoint(z * self.scale, self._null_vector(Jz, a.tangent), k, norm,
-                                   a.arclength + h)
+                                   a.arclength + h, Jz / self.scale)
             g = test(pt)
             best = pt
             if g == 0.0 or hi - lo <= xtol:

@@ -45,7 +45,7 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
         x = ca.mtimes(G, u)
         g = ca.mtimes(Gp, clearance.force(x, alpha, bp, bm))
         if correct:
-            kink, kink_jac = _kink_terms(x, alpha, bp, bm, H, N, jacobian)
+            kink, weights = _kink_terms(x, alpha, bp, bm, H, N, jacobian)
             g = g + kink
         outs, names = [g], ["g"]
         if jacobian:
@@ -53,8 +53,10 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
                 # written out (Eq. 19 plus the kink terms' derivative): CasADi's own derivative
                 # of the kink terms costs ten times the residual
                 slope = alpha + (1.0 - alpha) * ((x > bp) + (x < -bm))
-                inner = ca.repmat(slope, 1, G.shape[1]) * G + kink_jac
-                dg = ca.mtimes(Gp, inner)
+                a_same, a_next, b_same, b_next = weights
+                S = gram(H, N, ca.horzcat(slope + a_same, a_next, b_same, b_next))
+                R = ca.DM(shift_matrix(H, N))
+                dg = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
             else:
                 dg = ca.jacobian(g, u)
             outs, names = [g, dg], ["g", "dg_du"]
@@ -64,9 +66,11 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
 
 
 def _kink_terms(x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
-                jacobian: bool) -> tuple[ca.MX, ca.MX | None]:
+                jacobian: bool) -> tuple[ca.MX, tuple[ca.MX, ...] | None]:
     """The leading Euler-Maclaurin term of every transition crossing (module docstring), and
-    its Jacobian in the coefficients if asked.
+    the sample weights of its Jacobian if asked: (e1x, e1n, e2x, e2n) with
+    d term / du = Gamma^+ [diag(e1x) Gamma + diag(e1n) Gamma_next
+    + P' (diag(e2x) Gamma + diag(e2n) Gamma_next)], P the cyclic shift.
 
     Per sample interval i with a crossing: theta = s_i / (s_i - s_(i+1)), s = x - level, the
     slope |x_(i+1) - x_i| / h, c = sign slope B2(theta), and the term
@@ -78,12 +82,11 @@ def _kink_terms(x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
     weights[0] = 1.0 / N
     roll = np.roll(np.arange(N), -1)
     Gn = G[roll]
-    GT, GnT, Gd, Gnd = ca.DM(G.T), ca.DM(Gn.T), ca.DM(G), ca.DM(Gn)
+    GT, GnT = ca.DM(G.T), ca.DM(Gn.T)
     P = ca.DM(ca.Sparsity.triplet(N, N, list(range(N)), [int(r) for r in roll]), 1.0)  # x_(i+1)
     x_next = ca.mtimes(P, x)
     d = x - x_next
     slope = ca.fabs(d) / h  # |x'| between the samples
-    size = G.shape[1]
     e1 = e2 = 0
     e1x = e1n = e2x = e2n = 0
     for level, sign in ((bp, 1.0), (-bm, -1.0)):
@@ -107,7 +110,68 @@ def _kink_terms(x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
     term = k * ca.DM(weights) * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2))
     if not jacobian:
         return term, None
-    rows = lambda v: ca.repmat(v, 1, size)
-    # Gamma_next' M = Gamma' (P' M): the second product folds into the first
-    inner = rows(e1x) * Gd + rows(e1n) * Gnd + ca.mtimes(P.T, rows(e2x) * Gd + rows(e2n) * Gnd)
-    return term, k * inner
+    return term, (k * e1x, k * e1n, k * e2x, k * e2n)
+
+
+def shift_matrix(H: int, N: int) -> np.ndarray:
+    """R with basis(tau + h) = basis(tau) R, h = 2 pi / N: the rotation of every harmonic."""
+    R = np.zeros((fourier.size(H), fourier.size(H)))
+    R[0, 0] = 1.0
+    for k in range(1, H + 1):
+        c, s = np.cos(k * 2.0 * np.pi / N), np.sin(k * 2.0 * np.pi / N)
+        R[2 * k - 1, 2 * k - 1], R[2 * k, 2 * k - 1] = c, -s
+        R[2 * k - 1, 2 * k], R[2 * k, 2 * k] = s, c
+    return R
+
+
+_GRAM: dict[tuple[int, int], tuple[ca.DM, ca.DM]] = {}
+
+
+def gram(H: int, N: int, V: ca.MX) -> list[ca.MX]:
+    """Gamma^+ diag(v) Gamma for every column v of V (N x m), from the trigonometric sums
+    sum_i v_i cos(m tau_i), sum_i v_i sin(m tau_i), m <= 2H: products of two harmonics are sums
+    of harmonics up to 2H, so (4H+1) N operations per column replace the (2H+1)^2 N of the
+    product, and a constant sparse map places the sums."""
+    if (H, N) not in _GRAM:
+        tau = fourier.sample_times(N)
+        m = np.arange(2 * H + 1)
+        F = np.vstack([np.cos(np.outer(m, tau)), np.sin(np.outer(m[1:], tau))])
+        size = fourier.size(H)
+        w = np.full(size, 2.0 / N)
+        w[0] = 1.0 / N
+        rows, cols, vals = [], [], []
+
+        def harmonic(j: int) -> tuple[int, int]:  # (order, 0 for cos / 1 for sin)
+            return (0, 0) if j == 0 else ((j + 1) // 2, 0 if j % 2 else 1)
+
+        def cos_index(order: int) -> int:
+            return abs(order)
+
+        def sin_entry(order: int) -> tuple[int, float]:
+            return (2 * H + abs(order), float(np.sign(order)))
+
+        for j in range(size):
+            for kk in range(size):
+                (a, ta), (b, tb) = harmonic(j), harmonic(kk)
+                terms: list[tuple[int, float]] = []
+                if ta == 0 and tb == 0:    # cos a cos b = (cos(a-b) + cos(a+b)) / 2
+                    terms = [(cos_index(a - b), 0.5), (cos_index(a + b), 0.5)]
+                elif ta == 1 and tb == 1:  # sin a sin b = (cos(a-b) - cos(a+b)) / 2
+                    terms = [(cos_index(a - b), 0.5), (cos_index(a + b), -0.5)]
+                else:                      # sin a cos b = (sin(a+b) + sin(a-b)) / 2
+                    sa, cb = (a, b) if ta == 1 else (b, a)
+                    for order, f in ((sa + cb, 0.5), (sa - cb, 0.5)):
+                        if order != 0:
+                            idx, sg = sin_entry(order)
+                            terms.append((idx, f * sg))
+                for idx, f in terms:
+                    rows.append(j + kk * size)  # column-major, as casadi reshapes
+                    cols.append(idx)
+                    vals.append(w[j] * f)
+        T = np.zeros((size * size, F.shape[0]))
+        np.add.at(T, (rows, cols), vals)
+        _GRAM[(H, N)] = (ca.DM(F), ca.DM(ca.sparsify(ca.DM(T))))
+    F, T = _GRAM[(H, N)]
+    size = fourier.size(H)
+    sums = ca.mtimes(F, V)
+    return [ca.reshape(ca.mtimes(T, sums[:, i]), size, size) for i in range(V.shape[1])]

@@ -80,6 +80,19 @@ def evaluate(coefficients: np.ndarray, tau: np.ndarray, order: int = 0) -> np.nd
     return c @ basis(H, tau).T
 
 
+def sample(coefficients: np.ndarray, points: int) -> np.ndarray:
+    """The series at tau_i = 2 pi i / points (last axis), by an inverse real FFT: the same values
+    as :func:`evaluate` on :func:`sample_times`, at O(points log points)."""
+    c = np.asarray(coefficients, dtype=float)
+    H = (c.shape[-1] - 1) // 2
+    if points < 2 * H + 1:
+        raise ValueError(f"points must be >= 2H+1 = {2 * H + 1}")
+    spec = np.zeros(c.shape[:-1] + (points // 2 + 1,), dtype=complex)
+    spec[..., 0] = c[..., 0] * points
+    spec[..., 1:H + 1] = 0.5 * points * (c[..., 1::2] - 1j * c[..., 2::2])
+    return np.fft.irfft(spec, n=points, axis=-1)
+
+
 def amplitudes(coefficients: np.ndarray) -> np.ndarray:
     """|X_k| = sqrt(c_k^2 + s_k^2) for k = 1..H (last axis)."""
     c = np.asarray(coefficients, dtype=float)

@@ -160,8 +160,19 @@ class HarmonicBalance:
         at0 = ca.Function("hill_lam", [a, w, p, lam], [ca.reshape(d1, self.nvar, self.nvar),
                                                        0.5 * ca.reshape(d2, self.nvar, self.nvar)])
         D1, D2 = at0(a, w, p, 0.0)
+        # Delta1 and Delta2 come from the linear part alone and do not depend on a
+        L1, L2 = at0(ca.DM.zeros(self.nvar), w, p, 0.0)
+        self._hill_linear = ca.Function("hill_linear", [w, p], [ca.densify(L1), ca.densify(L2)],
+                                        ["w", "p"], ["Delta1", "Delta2"])
         return ca.Function("hill", [a, w, p], [J_a, D1, D2], ["a", "w", "p"],
                            ["Delta0", "Delta1", "Delta2"])
+
+    @property
+    def hill_linear(self) -> ca.Function:
+        """(w, p) -> Delta1, Delta2 of :attr:`hill`, for callers that already hold
+        Delta0 = dR/da (the continuation's last corrector step)."""
+        self.hill  # noqa: B018 - builds both
+        return self._hill_linear
 
     def solver_parameters(self, omega: float, p: Sequence[float], lam: float = 1.0) -> np.ndarray:
         """The parameter vector [w; p; s; lam] of :attr:`scaled`."""

@@ -72,7 +72,7 @@ class HBMSolution:
         c = self.output_coefficients if coefficients is None else coefficients
         n = max(64 * self.settings.size, 4096)
         tau = 2.0 * np.pi * np.arange(n) / n
-        x = fourier.evaluate(c, tau)
+        x = fourier.sample(c, n)
         i_max, i_min = int(np.argmax(x)), int(np.argmin(x))
         return (max(x[i_max], _refine(c, tau[i_max], 2.0 * np.pi / n)),
                 min(x[i_min], _refine(c, tau[i_min], 2.0 * np.pi / n)))
