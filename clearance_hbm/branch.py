@@ -82,7 +82,7 @@ class Branch:
     origin: int | None = None
     message: str = ""
     evaluations: int = 0
-    rejoin: float | None = None  # w where a switched branch came back to its parent
+    rejoin: tuple[float, float] | None = None  # w interval where a switched branch came back
 
     @property
     def q(self) -> int:

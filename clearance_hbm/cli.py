@@ -1,5 +1,6 @@
-"""Command line: ``clearance-hbm point`` (harmonic balance at one frequency) and
-``clearance-hbm simulate`` (time integration at one frequency).
+"""Command line: ``clearance-hbm frf`` (frequency-response curves with stability and
+sub-harmonic branches), ``validate`` (re-check a saved curve by shooting), ``point`` (harmonic
+balance at one frequency) and ``simulate`` (time integration at one frequency).
 
 Bad input gets one line naming the parameter and its range, exit status 2; a solve that does not
 converge says so and exits 1. Omega is dimensionless (w / w_r, w_r = sqrt(K/I) for the sdof model)
@@ -25,6 +26,8 @@ from formulation.residual import HBSettings
 
 DEFAULTS = FIG14  # the paper's Fig. 14 case when no model is given
 DEFAULT_OMEGA = 0.6
+FRF_CASE = "case2"  # frf with no model: the paper's Fig. 8 case
+FRF_RANGE = (0.2, 1.6)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -87,6 +90,40 @@ def _frequency_options(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="clearance-hbm", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    frf = sub.add_parser("frf", help="frequency-response curve: continuation, Hill stability, "
+                         "bifurcations, period-doubled branches (default: the paper's Fig. 8 "
+                         "case, Case 2 with alpha = 0.25, Omega 0.2-1.6)")
+    _model_options(frf)
+    frf.add_argument("--omega-start", type=_finite, default=None,
+                     help=f"start frequency (default {FRF_RANGE[0]})")
+    frf.add_argument("--omega-end", type=_finite, default=None,
+                     help=f"end frequency (default {FRF_RANGE[1]}; below the start sweeps down)")
+    frf.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
+    frf.add_argument("--harmonics", type=_integer, default=12, help="H (n_max), default 12")
+    frf.add_argument("--samples", type=_integer, default=256, help="AFT samples N, default 256")
+    frf.add_argument("--subharmonic", type=_integer, default=1,
+                     help="q: follow the branch of period q 2pi/w (it must exist at the start)")
+    frf.add_argument("--no-branch-switching", "--no-branch-switch", action="store_true",
+                     dest="no_branch_switching",
+                     help="do not switch onto period-doubled branches at period doublings")
+    frf.add_argument("--no-stability", action="store_true",
+                     help="skip Hill's method (and the period doublings it finds)")
+    frf.add_argument("--max-period", type=_integer, default=4,
+                     help="largest period (in excitation periods) reached by switching")
+    frf.add_argument("--max-step", type=_finite, default=None,
+                     help="largest continuation step (scaled arc length, default 0.1)")
+    frf.add_argument("--out", default="out", metavar="DIR",
+                     help="output directory for branches.csv, response.json and the plots "
+                          "(default ./out)")
+    frf.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    frf.add_argument("--json", action="store_true", help="summary as JSON on stdout")
+    val = sub.add_parser("validate", help="re-check a saved frf result by shooting: HBM vs "
+                         "time-domain max/min/mean and Hill vs monodromy stability")
+    val.add_argument("result_dir", help="directory written by clearance-hbm frf --out")
+    val.add_argument("--points", type=_integer, default=6, help="points per branch (default 6)")
+    val.add_argument("--tol", type=_finite, default=1e-4,
+                     help="tolerance on max/min/mean (default 1e-4)")
+    val.add_argument("--json", action="store_true", help="rows as JSON on stdout")
     point = sub.add_parser("point", help="harmonic balance at one frequency")
     _model_options(point)
     _frequency_options(point)
@@ -117,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def model_from_args(args: argparse.Namespace):
+def model_from_args(args: argparse.Namespace, default_case: str | None = None):
     flags = {k: getattr(args, k) for k in ("I", "K", "C", "zeta", "alpha", "b", "b_plus",
                                            "b_minus", "Tm", "Tp", "Fm", "Fp", "sharpness")}
     given = {k: v for k, v in flags.items() if v is not None}
@@ -134,6 +171,11 @@ def model_from_args(args: argparse.Namespace):
         if args.case in INFERRED:
             print(f"note: case {args.case} uses inferred parameters (Table 3 of the paper is "
                   "missing)", file=sys.stderr)
+    elif default_case is not None and not given:
+        model = get_case(default_case)
+        print(f"note: no model given, using the built-in case {default_case}"
+              + (" (inferred parameters: Table 3 of the paper is missing)"
+                 if default_case in INFERRED else ""), file=sys.stderr)
     else:
         model = _sdof_from_flags(given)
     if args.set:
@@ -275,6 +317,92 @@ def run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_frf(args: argparse.Namespace) -> int:
+    from clearance_hbm.frf import FRFOptions, Progress, frequency_response
+    from clearance_hbm.plots import plot_frequency_response
+    from clearance_hbm.results_io import save_response
+    from continuation.pseudo_arclength import ContinuationOptions
+
+    model = model_from_args(args, FRF_CASE)
+    settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
+    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
+    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
+    for name, v in (("omega-start", start), ("omega-end", end)):
+        if v <= 0:
+            raise InputError(f"{name} must be > 0 (got {v:g})")
+    scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
+    cont = ContinuationOptions() if args.max_step is None else ContinuationOptions(
+        max_step=check_positive("max-step", args.max_step),
+        step=min(ContinuationOptions().step, args.max_step))
+    options = FRFOptions(continuation=cont, stability=not args.no_stability,
+                         branch_switching=not args.no_branch_switching,
+                         max_period=args.max_period)
+    tty = sys.stderr.isatty()
+    show = not args.quiet
+    last = [0.0]
+
+    def progress(p: Progress) -> None:
+        now = time.monotonic()
+        if show and (p.done or now - last[0] > (0.2 if tty else 2.0)):
+            last[0] = now
+            text = (f"frf: branch {p.branch} (period {p.q}) at Omega {p.Omega:.5f}, "
+                    f"{p.points} points on it, {p.total_points} in all, {p.special} special "
+                    f"point(s), {p.elapsed:.1f} s")
+            print(f"\r{text:<100}" if tty else text, end="" if tty and not p.done else "\n",
+                  file=sys.stderr, flush=True)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        response = frequency_response(model, start * scale, end * scale, settings, options,
+                                      progress)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    files = save_response(response, args.out)
+    out = os.path.join(args.out, "frf.png")
+    files.append(plot_frequency_response(response, out))
+    if options.stability:
+        files.append(plot_frequency_response(response, os.path.join(args.out, "frf_rms.png"),
+                                             quantity="rms"))
+    w_r = response.reference_frequency
+    summary = {
+        "message": response.message,
+        "branches": [{"index": b.index, "q": b.q, "parent": b.parent, "points": len(b),
+                      "Omega_range": [float(b.omega.min() / w_r), float(b.omega.max() / w_r)]
+                      if len(b) else None, "message": b.message} for b in response.branches],
+        "special_points": [{"kind": sp.kind, "Omega": sp.omega / w_r, "branch": sp.branch,
+                            "detail": sp.detail} for sp in response.special_points],
+        "files": [str(f) for f in files],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(response.message)
+    for b in summary["branches"]:
+        rng = b["Omega_range"]
+        origin = "" if b["parent"] is None else f", switched from branch {b['parent']}"
+        print(f"  branch {b['index']}: period {b['q']}{origin}, {b['points']} points, Omega "
+              f"{rng[0]:.5f} .. {rng[1]:.5f}; {b['message']}")
+    for sp in summary["special_points"]:
+        print(f"  {sp['kind']:<16} Omega {sp['Omega']:.6f}  branch {sp['branch']}  "
+              f"{sp['detail']}")
+    print("written: " + ", ".join(summary["files"]))
+    return 0
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    from clearance_hbm.results_io import load_response
+    from clearance_hbm.validate import format_table, validate_response
+
+    tol = check_positive("tol", args.tol)
+    response = load_response(args.result_dir)
+    rows = validate_response(response, per_branch=args.points)
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rows], indent=2))
+    else:
+        print(format_table(rows, tol))
+    return 0 if all(r.passes(tol) for r in rows) else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -282,7 +410,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse has printed its one line (or --help)
         return int(exc.code or 0)
     try:
-        return {"point": run_point, "simulate": run_simulate}[args.command](args)
+        return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
+                "validate": run_validate}[args.command](args)
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -58,8 +58,6 @@ class FRFOptions:
         need them). branch_switching : start the period-doubled branch at every period doubling.
     max_period : largest response period (in excitation periods) reached by switching.
     max_branches : stop starting branches after this many.
-    rejoin_content : a switched branch is back on its parent when its sub-harmonic content falls
-        below this share of the largest content it reached.
     switch_step : first step along the critical eigenvector (scaled arc length).
     """
 
@@ -69,7 +67,6 @@ class FRFOptions:
     branch_switching: bool = True
     max_period: int = 4
     max_branches: int = 12
-    rejoin_content: float = 0.02
     switch_step: float = 0.02
 
     def __post_init__(self) -> None:
@@ -77,7 +74,6 @@ class FRFOptions:
             raise InputError("continuation must be a ContinuationOptions")
         check_int("max_period", self.max_period, 1)
         check_int("max_branches", self.max_branches, 1)
-        check_positive("rejoin_content", self.rejoin_content)
         check_positive("switch_step", self.switch_step)
 
 
@@ -271,8 +267,7 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
     evals0, hill0 = cont.evaluations, tr.hill_evaluations
     w_r = response.reference_frequency
     prev: tuple[ContinuationPoint, FloquetResult | None, float, float, float] | None = None
-    content0 = None
-    peak_content = 0.0
+    odd_prev = None
     z_first = None
     for cp in cont.follow(y0, w_lo, w_hi, direction or 1.0, direction_vec):
         fl = tr.floquet(cp.y, cp.jacobian) if options.stability else None
@@ -297,16 +292,22 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
         if progress is not None:
             progress(Progress(branch.index, branch.q, cp.w, cp.w / w_r, len(branch.points),
                               total, len(response.special_points), time.perf_counter() - clock))
-        if branch.parent is not None:  # a switched branch: stop when it is back on its parent
-            content = branch.solution(len(branch.points) - 1).subharmonic_content()
-            content0 = content if content0 is None else content0
-            peak_content = max(peak_content, content)
-            if len(branch.points) > 3 and peak_content > 2.0 * content0 and \
-                    content < options.rejoin_content * peak_content:
-                branch.message = (f"returned to the period-{branch.q // 2} branch near Omega "
-                                  f"{cp.w / w_r:.6g} (sub-harmonic content {content:.2g})")
-                branch.rejoin = cp.w
+        if branch.parent is not None and odd_prev is not None:
+            # a switched branch is back on its parent where its odd harmonics pass through
+            # zero: beyond, the same orbits follow shifted by the parent's period (the
+            # pitchfork's other side), so consecutive odd parts turn anti-parallel
+            odd = _odd_part(cp.y, tr)
+            if odd @ odd_prev < 0:
+                branch.points.pop()
+                total -= 1
+                w_a = branch.points[-1].omega
+                branch.rejoin = (min(w_a, cp.w), max(w_a, cp.w))
+                branch.message = (f"returned to the period-{branch.q // 2} branch between Omega "
+                                  f"{branch.rejoin[0] / w_r:.6g} and {branch.rejoin[1] / w_r:.6g}")
                 break
+            odd_prev = odd
+        elif branch.parent is not None:
+            odd_prev = _odd_part(cp.y, tr)
         z = cp.y / cont.scale
         if z_first is None:
             z_first = z
@@ -319,6 +320,14 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
     branch.evaluations = cont.evaluations - evals0 + tr.hill_evaluations - hill0
     branch.invalidate()
     return total
+
+
+def _odd_part(y: np.ndarray, tr: _Tracer) -> np.ndarray:
+    """Scaled coefficients of the odd harmonics (of the branch's base frequency)."""
+    A = (y[:-1] / tr.continuation.scale[:-1]).reshape(tr.ndof, tr.settings.size)
+    k = np.arange(1, tr.settings.harmonics + 1)
+    odd = np.flatnonzero(k % 2 == 1)
+    return np.concatenate([A[:, 2 * odd + 1], A[:, 2 * odd + 2]], axis=1).ravel()
 
 
 def _locate(branch: Branch, tr: _Tracer, kind: str, a: ContinuationPoint, b: ContinuationPoint,
@@ -357,7 +366,8 @@ def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoi
     """Has a branch switched from ``parent`` already come back to it at this doubling?"""
     tol = 1e-3 * response.reference_frequency
     for b in response.branches:
-        if b.parent == parent.index and b.rejoin is not None and abs(b.rejoin - sp.omega) < tol:
+        if b.parent == parent.index and b.rejoin is not None and \
+                b.rejoin[0] - tol <= sp.omega <= b.rejoin[1] + tol:
             return True
     return False
 

@@ -74,8 +74,9 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def _settings_dict(s: HBSettings) -> dict[str, int]:
-    return {"harmonics": s.harmonics, "samples": s.samples, "subharmonic": s.subharmonic}
+def _settings_dict(s: HBSettings) -> dict[str, Any]:
+    return {"harmonics": s.harmonics, "samples": s.samples, "subharmonic": s.subharmonic,
+            "kink_correction": s.kink_correction}
 
 
 def _jsonable(value: Any) -> Any:
@@ -147,6 +148,7 @@ def _branch_meta(b: Branch, response: FrequencyResponse) -> dict[str, Any]:
         "index": b.index, "q": b.q, "settings": _settings_dict(b.settings),
         "parent": b.parent, "origin": b.origin, "message": b.message,
         "evaluations": b.evaluations, "points": len(b.points), "special_points": len(b.special),
+        "rejoin": None if b.rejoin is None else [float(v) for v in b.rejoin],
     }
     if b.model != response.model:
         # a branch continued on a changed model (rare) keeps its own
@@ -236,7 +238,8 @@ def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
 
 
 def _settings(d: dict[str, Any]) -> HBSettings:
-    return HBSettings(int(d["harmonics"]), int(d["samples"]), int(d["subharmonic"]))
+    return HBSettings(int(d["harmonics"]), int(d["samples"]), int(d["subharmonic"]),
+                      bool(d.get("kink_correction", True)))
 
 
 def _float(text: str, what: str) -> float:
@@ -293,7 +296,9 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
         branches.append(Branch(
             index=int(bm["index"]), model=b_model, settings=settings, points=points,
             special=specials[s: s + n_special], parent=bm["parent"], origin=bm["origin"],
-            message=str(bm["message"]), evaluations=int(bm["evaluations"])))
+            message=str(bm["message"]), evaluations=int(bm["evaluations"]),
+            rejoin=None if bm.get("rejoin") is None else (float(bm["rejoin"][0]),
+                                                           float(bm["rejoin"][1]))))
         s += n_special
     if r != len(rows):
         raise InputError(f"{csv_path.name} has {len(rows)} rows, response.json accounts for {r}")

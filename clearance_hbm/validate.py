@@ -1,0 +1,142 @@
+"""Re-check saved branch points in the time domain: shooting (Newton on the period map with the
+variational equations, :mod:`simulation.shooting`) from each sampled harmonic-balance state, and
+comparison of max/min/mean and of Hill's stability with the monodromy matrix's multipliers.
+
+The comparison is with an independent method: the orbit comes from integrating the strong form
+(Eq. 8), not from the harmonic balance; only its starting guess does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from formulation.errors import InputError, check_int, check_positive
+from simulation.shooting import ShootingOptions, shoot
+
+from .branch import FrequencyResponse
+
+#: |max multiplier| this close to 1 makes stability ill-conditioned: such points are reported
+#: but not counted when the two methods disagree
+NEAR_CRITICAL = 0.02
+
+
+@dataclass(frozen=True)
+class ValidationRow:
+    """One re-checked point."""
+
+    branch: int
+    q: int
+    index: int
+    omega: float
+    Omega: float
+    hbm_max: float
+    hbm_min: float
+    hbm_mean: float
+    shoot_max: float
+    shoot_min: float
+    shoot_mean: float
+    hill_max_multiplier: float | None
+    monodromy_max_multiplier: float
+    hill_stable: bool | None
+    monodromy_stable: bool
+    converged: bool
+    near_critical: bool
+    message: str = ""
+
+    @property
+    def error(self) -> float:
+        """Largest |HBM - shooting| of max, min and mean."""
+        return max(abs(self.hbm_max - self.shoot_max), abs(self.hbm_min - self.shoot_min),
+                   abs(self.hbm_mean - self.shoot_mean))
+
+    @property
+    def stability_agrees(self) -> bool | None:
+        return None if self.hill_stable is None else self.hill_stable == self.monodromy_stable
+
+    def passes(self, tol: float) -> bool:
+        """Converged, within ``tol``, and stability agrees (unless near critical)."""
+        return self.converged and self.error <= tol and (
+            self.near_critical or self.stability_agrees is not False)
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "error": self.error, "stability_agrees": self.stability_agrees}
+
+
+def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tuple[int, int]]:
+    """(branch position, point index) pairs: up to ``per_branch`` per branch, spread evenly over
+    the stable and over the unstable points so that both kinds are checked. The first point of a
+    switched branch and the last of one that returned to its parent sit on the bifurcation,
+    where the orbit is not isolated (two branches meet) and shooting may converge onto either:
+    they are left out."""
+    per_branch = check_int("per_branch", per_branch, 1)
+    out = []
+    for bi, b in enumerate(response.branches):
+        flags = b.stable.copy()
+        if b.parent is not None and flags.size:
+            flags[0] = -2
+        if b.rejoin is not None and flags.size:
+            flags[-1] = -2
+        groups = [np.flatnonzero(flags == 1), np.flatnonzero(flags == 0),
+                  np.flatnonzero(flags == -1)]
+        groups = [g for g in groups if g.size]
+        chosen: set[int] = set()
+        for g in groups:
+            k = max(1, per_branch // len(groups))
+            picks = g[np.unique(np.linspace(0, g.size - 1, min(k, g.size)).round().astype(int))]
+            chosen.update(int(i) for i in picks)
+        out += [(bi, i) for i in sorted(chosen)]
+    return out
+
+
+def validate_response(response: FrequencyResponse, per_branch: int = 6,
+                      options: ShootingOptions = ShootingOptions(),
+                      points: list[tuple[int, int]] | None = None) -> list[ValidationRow]:
+    """Shoot from every sampled point and compare (see the module docstring)."""
+    if not response.branches or not any(len(b) for b in response.branches):
+        raise InputError("the response has no branch points to validate")
+    w_r = response.reference_frequency
+    rows = []
+    for bi, i in (sample_points(response, per_branch) if points is None else points):
+        b = response.branches[bi]
+        sol = b.solution(i)
+        s = sol.summary()
+        res = shoot(response.model, sol.omega, sol.state(0.0), b.q, 0.0, options)
+        pt = b.points[i]
+        hill = None if pt.multipliers is None else float(np.abs(pt.multipliers).max())
+        mono = res.max_multiplier
+        near = abs(mono - 1.0) < NEAR_CRITICAL or (hill is not None
+                                                  and abs(hill - 1.0) < NEAR_CRITICAL)
+        rows.append(ValidationRow(
+            b.index, b.q, i, sol.omega, sol.omega / w_r, s.max, s.min, s.mean,
+            res.summary.max, res.summary.min, res.summary.mean, hill, mono, pt.stable,
+            bool(res.stable), bool(res.converged), bool(near),
+            "" if res.converged else res.message))
+    return rows
+
+
+def format_table(rows: list[ValidationRow], tol: float) -> str:
+    """The table the ``validate`` command prints."""
+    check_positive("tol", tol)
+    head = (f"{'branch':>6} {'q':>2} {'Omega':>9} {'HBM max':>10} {'shoot max':>10} "
+            f"{'HBM min':>10} {'shoot min':>10} {'|d| max':>9} {'Hill |mu|':>9} "
+            f"{'mono |mu|':>9} {'Hill':>8} {'monodr.':>8}  check")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        hill = "-" if r.hill_stable is None else ("stable" if r.hill_stable else "unstable")
+        mono = "stable" if r.monodromy_stable else "unstable"
+        verdict = "ok" if r.passes(tol) else "FAIL"
+        if r.near_critical:
+            verdict += " (near critical)"
+        if not r.converged:
+            verdict = "FAIL (shooting did not converge)"
+        hm = "-" if r.hill_max_multiplier is None else f"{r.hill_max_multiplier:9.4f}"
+        lines.append(f"{r.branch:>6} {r.q:>2} {r.Omega:9.5f} {r.hbm_max:10.6f} "
+                     f"{r.shoot_max:10.6f} {r.hbm_min:10.6f} {r.shoot_min:10.6f} "
+                     f"{r.error:9.2e} {hm:>9} {r.monodromy_max_multiplier:9.4f} {hill:>8} "
+                     f"{mono:>8}  {verdict}")
+    failed = sum(not r.passes(tol) for r in rows)
+    lines.append(f"{len(rows)} point(s) checked, {failed} failed (tolerance {tol:g} on max, min "
+                 "and mean; stability compared away from |mu| = 1)")
+    return "\n".join(lines)
