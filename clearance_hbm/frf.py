@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from continuation.floquet import FloquetResult, floquet
 from continuation.pseudo_arclength import Continuation, ContinuationOptions, ContinuationPoint
@@ -59,6 +60,9 @@ class FRFOptions:
     max_period : largest response period (in excitation periods) reached by switching.
     max_branches : stop starting branches after this many.
     switch_step : first step along the critical eigenvector (scaled arc length).
+    blas_threads : BLAS threads while the curve is computed (None: leave as is). The matrices
+        here are small (a few hundred rows), where thread start-up costs more than it gains:
+        one thread was 3.4 times faster than two on the 10-inertia chain on a 2-core machine.
     """
 
     continuation: ContinuationOptions = ContinuationOptions()
@@ -68,6 +72,7 @@ class FRFOptions:
     max_period: int = 4
     max_branches: int = 12
     switch_step: float = 0.02
+    blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.continuation, ContinuationOptions):
@@ -75,6 +80,8 @@ class FRFOptions:
         check_int("max_period", self.max_period, 1)
         check_int("max_branches", self.max_branches, 1)
         check_positive("switch_step", self.switch_step)
+        if self.blas_threads is not None:
+            check_int("blas_threads", self.blas_threads, 1)
 
 
 @dataclass
@@ -187,16 +194,26 @@ def frequency_response(model: Model, omega_start: float, omega_end: float,
     omega_end < omega_start), with stability, special points and switched branches.
 
     The first branch starts from the single-frequency solve at ``omega_start`` (the foundation's
-    default guess) with period ``settings.subharmonic`` excitation periods.
+    default guess) with period ``settings.subharmonic`` excitation periods. ``progress`` is
+    called with a :class:`Progress` after every point.
     """
+    if not isinstance(options, FRFOptions):
+        raise InputError("options must be an FRFOptions")
+    if options.blas_threads is None:
+        return _frequency_response(model, omega_start, omega_end, settings, options, progress)
+    with threadpool_limits(limits=options.blas_threads, user_api="blas"):
+        return _frequency_response(model, omega_start, omega_end, settings, options, progress)
+
+
+def _frequency_response(model: Model, omega_start: float, omega_end: float,
+                        settings: HBSettings, options: FRFOptions,
+                        progress: Callable[[Progress], None] | None) -> FrequencyResponse:
     for name, v in (("omega_start", omega_start), ("omega_end", omega_end)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or \
                 not math.isfinite(v) or v <= 0:
             raise InputError(f"{name} must be a finite number > 0 (got {v!r})")
     if omega_start == omega_end:
         raise InputError("omega_start and omega_end must differ")
-    if not isinstance(options, FRFOptions):
-        raise InputError("options must be an FRFOptions")
     w_lo, w_hi = sorted((float(omega_start), float(omega_end)))
     start = solve_point(model, float(omega_start), settings, options.point)
     response = FrequencyResponse(model, settings, options={
@@ -300,6 +317,11 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
             if odd @ odd_prev < 0:
                 branch.points.pop()
                 total -= 1
+                # a fold located on the last segments is the pitchfork itself, where w has its
+                # extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
+                last = len(branch.points) - 2
+                branch.special = [sp for sp in branch.special
+                                  if sp.index < last or sp.kind != FOLD]
                 w_a = branch.points[-1].omega
                 branch.rejoin = (min(w_a, cp.w), max(w_a, cp.w))
                 branch.message = (f"returned to the period-{branch.q // 2} branch between Omega "

@@ -45,7 +45,7 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
         x = ca.mtimes(G, u)
         g = ca.mtimes(Gp, clearance.force(x, alpha, bp, bm))
         if correct:
-            kink, weights = _kink_terms(x, alpha, bp, bm, H, N, jacobian)
+            kink, dkink = _kink_terms(u, x, alpha, bp, bm, H, N, jacobian)
             g = g + kink
         outs, names = [g], ["g"]
         if jacobian:
@@ -53,10 +53,7 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
                 # written out (Eq. 19 plus the kink terms' derivative): CasADi's own derivative
                 # of the kink terms costs ten times the residual
                 slope = alpha + (1.0 - alpha) * ((x > bp) + (x < -bm))
-                a_same, a_next, b_same, b_next = weights
-                S = gram(H, N, ca.horzcat(slope + a_same, a_next, b_same, b_next))
-                R = ca.DM(shift_matrix(H, N))
-                dg = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
+                dg = gram(H, N, slope)[0] + dkink
             else:
                 dg = ca.jacobian(g, u)
             outs, names = [g, dg], ["g", "dg_du"]
@@ -65,52 +62,94 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
     return _MAPS[key]
 
 
-def _kink_terms(x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
-                jacobian: bool) -> tuple[ca.MX, tuple[ca.MX, ...] | None]:
-    """The leading Euler-Maclaurin term of every transition crossing (module docstring), and
-    the sample weights of its Jacobian if asked: (e1x, e1n, e2x, e2n) with
-    d term / du = Gamma^+ [diag(e1x) Gamma + diag(e1n) Gamma_next
-    + P' (diag(e2x) Gamma + diag(e2n) Gamma_next)], P the cyclic shift.
+def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
+                jacobian: bool) -> tuple[ca.MX, ca.MX | None]:
+    """The Euler-Maclaurin correction of every transition crossing (module docstring) and, if
+    asked, its Jacobian in the coefficients u.
 
-    Per sample interval i with a crossing: theta = s_i / (s_i - s_(i+1)), s = x - level, the
-    slope |x_(i+1) - x_i| / h, c = sign slope B2(theta), and the term
-    Gamma' (c (1 - theta)) + Gamma_next' (c theta) (phi_k(tau*) interpolated linearly).
+    Per level L (orientation sigma, sign in f): q = sigma (x - L) > 0 is the second stage.
+    Local part, per sample interval i with a crossing at theta = q_i / (q_i - q_(i+1)):
+    (h^2/2) J theta (theta - 1) phi(tau*), J = |x_(i+1) - x_i| / h, phi(tau*) interpolated
+    linearly. Global part: (h^2/12) sum J phi(tau*) = -(h^2/12) int H(q) (q phi)'' dtau, with the
+    integral by the trapezoidal rule cut at the interpolated crossings. Both vanish when a
+    crossing reaches a sample, so the correction is continuous also when a sub-sample excursion
+    appears or disappears near grazing (splitting B2 this way is what makes it so).
     """
     h = 2.0 * np.pi / N
+    D = fourier.derivative(H)
     G = fourier.basis(H, fourier.sample_times(N))
     weights = np.full(fourier.size(H), 2.0 / N)
     weights[0] = 1.0 / N
     roll = np.roll(np.arange(N), -1)
-    Gn = G[roll]
-    GT, GnT = ca.DM(G.T), ca.DM(Gn.T)
+    GT, GnT = ca.DM(G.T), ca.DM(G[roll].T)
+    Dd, D2d = ca.DM(D), ca.DM(D @ D)
     P = ca.DM(ca.Sparsity.triplet(N, N, list(range(N)), [int(r) for r in roll]), 1.0)  # x_(i+1)
+    xd, xdd = ca.mtimes(GT.T, ca.mtimes(Dd, u)), ca.mtimes(GT.T, ca.mtimes(D2d, u))
     x_next = ca.mtimes(P, x)
     d = x - x_next
     slope = ca.fabs(d) / h  # |x'| between the samples
-    e1 = e2 = 0
-    e1x = e1n = e2x = e2n = 0
-    for level, sign in ((bp, 1.0), (-bm, -1.0)):
+    e1 = e2 = 0  # local part: sample weights at i and i+1
+    local = [0, 0, 0, 0]  # its Jacobian weights: (e1 by x_i, e1 by x_(i+1), e2 by ..., ...)
+    wtot = 0  # global part: trapezoid weights, signed, summed over the levels
+    qs = [0, 0, 0]  # signed q'', q', q weighted by wtot (for the value)
+    glob = {(m, p): 0 for m in range(3) for p in range(4)}  # its Jacobian weights
+    for level, sigma in ((bp, 1.0), (-bm, -1.0)):
+        sgn = sigma  # f = alpha x + (1 - alpha) [ramp(x - b_plus) - ramp(-x - b_minus)]
         s, s_next = x - level, x_next - level
+        q, q_next = sigma * s, sigma * s_next
         cross = s * s_next < 0
         dd = ca.if_else(cross, d, 1.0)
         theta = ca.if_else(cross, s / dd, 0.0)
-        B2 = theta**2 - theta + 1.0 / 6.0
-        c = ca.if_else(cross, sign * slope * B2, 0.0)
+        on = ca.if_else(cross, 1.0, 0.0)
+        c = on * sgn * slope * theta * (theta - 1.0)
         e1, e2 = e1 + c * (1.0 - theta), e2 + c * theta
+        # trapezoid weights of H(q) on each interval, to sample i (a) and sample i+1 (b)
+        both = ca.if_else((q >= 0) * (q_next >= 0) * (1 - on), 1.0, 0.0)
+        down = on * ca.if_else(q > 0, 1.0, 0.0)  # inside at the start of the interval
+        up = on - down
+        a = 0.5 * h * (both + down * theta * (2.0 - theta) + up * (1.0 - theta) ** 2)
+        b = 0.5 * h * (both + down * theta**2 + up * (1.0 - theta) * (1.0 + theta))
+        w = a + ca.mtimes(P.T, b)
+        wtot = wtot + w  # sgn * sigma = 1 for the derivative terms
+        qs = [qs[0] + w * xdd, qs[1] + w * xd, qs[2] + w * s]  # sgn * q = s
         if jacobian:
-            on = ca.if_else(cross, 1.0, 0.0)
             th_x, th_n = -on * s_next / dd**2, on * s / dd**2
             sg = on * ca.sign(d) / h
-            dB2 = 2.0 * theta - 1.0
-            c_x = sign * (sg * B2 + slope * dB2 * th_x) * on
-            c_n = sign * (-sg * B2 + slope * dB2 * th_n) * on
-            e1x, e1n = e1x + c_x * (1.0 - theta) - c * th_x, e1n + c_n * (1.0 - theta) - c * th_n
-            e2x, e2n = e2x + c_x * theta + c * th_x, e2n + c_n * theta + c * th_n
-    k = (1.0 - alpha) * 0.5 * h
-    term = k * ca.DM(weights) * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2))
+            dB = 2.0 * theta - 1.0
+            c_x = sgn * on * (sg * theta * (theta - 1.0) + slope * dB * th_x)
+            c_n = sgn * on * (-sg * theta * (theta - 1.0) + slope * dB * th_n)
+            local = [local[0] + c_x * (1.0 - theta) - c * th_x,
+                     local[1] + c_n * (1.0 - theta) - c * th_n,
+                     local[2] + c_x * theta + c * th_x, local[3] + c_n * theta + c * th_n]
+            da = 0.5 * h * (down * (2.0 - 2.0 * theta) - up * 2.0 * (1.0 - theta))
+            db = 0.5 * h * (down * 2.0 * theta - up * 2.0 * theta)
+            here = (xdd, xd, s)  # sgn * sigma * (q'', q', q) = (x'', x', s)
+            for m, Q in enumerate(here):
+                Qn = ca.mtimes(P, Q)
+                glob[(m, 0)] = glob[(m, 0)] + Q * da * th_x
+                glob[(m, 1)] = glob[(m, 1)] + Q * da * th_n
+                glob[(m, 2)] = glob[(m, 2)] + Qn * db * th_x
+                glob[(m, 3)] = glob[(m, 3)] + Qn * db * th_n
+    k_loc = (1.0 - alpha) * 0.5 * h
+    k_glob = -(1.0 - alpha) * h / 12.0
+    W = ca.DM(weights)
+    integral = ca.mtimes(GT, qs[0]) + 2.0 * ca.mtimes(Dd.T, ca.mtimes(GT, qs[1])) \
+        + ca.mtimes(D2d.T, ca.mtimes(GT, qs[2]))
+    term = k_loc * W * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2)) + k_glob * W * integral
     if not jacobian:
         return term, None
-    return term, (k * e1x, k * e1n, k * e2x, k * e2n)
+    R = ca.DM(shift_matrix(H, N))
+    cols = [k_loc * v for v in local] + [k_glob * wtot] + [k_glob * glob[key] for key in
+                                                            sorted(glob)]
+    S = gram(H, N, ca.horzcat(*cols))
+    jac = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
+    Sw = S[4]
+    jac = jac + ca.mtimes(Sw, D2d) + 2.0 * ca.mtimes([Dd.T, Sw, Dd]) + ca.mtimes(D2d.T, Sw)
+    left = [ca.DM.eye(fourier.size(H)), 2.0 * Dd.T, D2d.T]
+    for m in range(3):
+        A, B, C, E = (S[5 + 4 * m + p] for p in range(4))
+        jac = jac + ca.mtimes(left[m], A + ca.mtimes(B, R) + ca.mtimes(R.T, C + ca.mtimes(E, R)))
+    return term, jac
 
 
 def shift_matrix(H: int, N: int) -> np.ndarray:
