@@ -124,6 +124,18 @@ class _Tracer:
         scale = np.append(np.repeat(xscale, settings.size), model.reference_frequency())
         self.continuation = Continuation(evaluate, scale, options.continuation)
         self.hill_evaluations = 0
+        self._hill_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _hill_linear(self, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """Delta1, Delta2 at w. They come from the linear part only: Delta2 does not depend on
+        w and Delta1 is affine in it, so two evaluations of CasADi's symbolic linearisation
+        (at w = 0 and w = 1) give them at every w exactly."""
+        if self._hill_terms is None:
+            A0, B0 = (m.full() for m in self.hb.hill_linear(0.0, self.p))
+            A1, _ = (m.full() for m in self.hb.hill_linear(1.0, self.p))
+            self._hill_terms = (A0, A1 - A0, B0)
+        A0, dA, B = self._hill_terms
+        return A0 + w * dA, B
 
     def floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
         """Multipliers at y; ``jacobian`` = [dR/da, dR/dw] / s there, if already known."""
@@ -132,7 +144,7 @@ class _Tracer:
             D0, D1, D2 = (m.full() for m in self.hb.hill(y[:nvar], y[nvar], self.p))
         else:
             D0 = jacobian[:, :nvar] * self.s
-            D1, D2 = (m.full() for m in self.hb.hill_linear(y[nvar], self.p))
+            D1, D2 = self._hill_linear(y[nvar])
         self.hill_evaluations += 1
         nu = y[nvar] / self.settings.subharmonic
         return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, self.damping_trace)
@@ -306,9 +318,6 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
             if fl is not None and p_ns * g_ns < 0:
                 _locate(branch, tr, NEIMARK_SACKER, p_cp, cp, p_ns, g_ns, index, options)
         prev = (cp, fl, g_f, g_pd, g_ns)
-        if progress is not None:
-            progress(Progress(branch.index, branch.q, cp.w, cp.w / w_r, len(branch.points),
-                              total, len(response.special_points), time.perf_counter() - clock))
         if branch.parent is not None and odd_prev is not None:
             # a switched branch is back on its parent where its odd harmonics pass through
             # zero: beyond, the same orbits follow shifted by the parent's period (the
@@ -330,6 +339,9 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
             odd_prev = odd
         elif branch.parent is not None:
             odd_prev = _odd_part(cp.y, tr)
+        if progress is not None:
+            progress(Progress(branch.index, branch.q, cp.w, cp.w / w_r, len(branch.points),
+                              total, len(response.special_points), time.perf_counter() - clock))
         z = cp.y / cont.scale
         if z_first is None:
             z_first = z
@@ -338,7 +350,8 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
             branch.message = "the branch closed on itself (an isola)"
             break
     else:
-        branch.message = cont.message
+        last = branch.points[-1].omega if branch.points else float("nan")
+        branch.message = f"{cont.message} (last point at Omega {last / w_r:.8g})"
     branch.evaluations = cont.evaluations - evals0 + tr.hill_evaluations - hill0
     branch.invalidate()
     return total

@@ -34,7 +34,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 
 @dataclass(frozen=True)
@@ -65,7 +64,7 @@ def hill_eigen(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmon
     m = D0.shape[0]
     L = np.linalg.solve(D2, np.hstack([D0, D1]))
     companion = np.block([[np.zeros((m, m)), np.eye(m)], [-L[:, :m], -L[:, m:]]])
-    lam, V = scipy.linalg.eig(companion, check_finite=False, overwrite_a=True)
+    lam, V = np.linalg.eig(companion)
     return lam, V[:m]
 
 
@@ -137,12 +136,12 @@ def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: floa
             exps.append(complex(li.real, im))
         if len(chosen) == count:
             break
-    if tol >= 1e-4:
-        # with the loose reading, an exponent this close to Im = nu/2 belongs to a
-        # self-conjugate family (its conjugate is a copy): it lies exactly on the line and its
-        # multiplier is real; the truncation's small offset is removed
-        exps = [complex(e.real, np.sign(e.imag) * 0.5 * nu)
-                if abs(abs(e.imag) - 0.5 * nu) <= tol * nu else e for e in exps]
+    # An exponent whose conjugate is a copy of it by the same test (2 Im / nu within tol of an
+    # integer) belongs to a self-conjugate family: it lies exactly on Im = nu/2 and its
+    # multiplier is real, so the truncation's small offset is removed. A genuine complex pair
+    # with arg(mu) near pi fails the test and keeps both members.
+    exps = [complex(e.real, np.sign(e.imag) * 0.5 * nu)
+            if e.imag != 0.0 and abs(2.0 * abs(e.imag) / nu - 1.0) <= tol else e for e in exps]
     if len(chosen) < count:  # every remaining one looked like a copy: take the best-centred
         for i in order:
             if int(i) not in chosen and len(chosen) < count:

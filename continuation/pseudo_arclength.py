@@ -107,6 +107,17 @@ class Continuation:
 
     @staticmethod
     def _null_vector(Jz: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+        if previous is not None:
+            # [J; t_prev] t = [0; 1]: the null vector with t_prev . t = 1 > 0, one LU instead
+            # of a full QR; QR only if the previous tangent is (nearly) normal to the new one
+            try:
+                t = np.linalg.solve(np.vstack([Jz, previous]),
+                                    np.append(np.zeros(Jz.shape[0]), 1.0))
+                norm = float(np.linalg.norm(t))
+                if np.isfinite(norm) and 0.0 < norm < 1e8:
+                    return t / norm
+            except np.linalg.LinAlgError:
+                pass
         Q, _ = scipy.linalg.qr(Jz.T, mode="full", check_finite=False)
         t = Q[:, -1]
         if previous is not None and t @ previous < 0:

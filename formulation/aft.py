@@ -23,6 +23,8 @@ The smoothed law (``sharpness``) has no kink and is left as it is.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import casadi as ca
 import numpy as np
 
@@ -53,7 +55,7 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
                 # written out (Eq. 19 plus the kink terms' derivative): CasADi's own derivative
                 # of the kink terms costs ten times the residual
                 slope = alpha + (1.0 - alpha) * ((x > bp) + (x < -bm))
-                dg = gram(H, N, slope)[0] + dkink
+                dg = dkink(slope)
             else:
                 dg = ca.jacobian(g, u)
             outs, names = [g, dg], ["g", "dg_du"]
@@ -63,9 +65,10 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
 
 
 def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
-                jacobian: bool) -> tuple[ca.MX, ca.MX | None]:
+                jacobian: bool) -> tuple[ca.MX, Callable[[ca.MX], ca.MX] | None]:
     """The Euler-Maclaurin correction of every transition crossing (module docstring) and, if
-    asked, its Jacobian in the coefficients u.
+    asked, a function slope -> the whole map's Jacobian in u, Gamma^+ diag(slope) Gamma plus
+    the correction's derivative (assembled in one trigonometric-sum product).
 
     Per level L (orientation sigma, sign in f): q = sigma (x - L) > 0 is the second stage.
     Local part, per sample interval i with a crossing at theta = q_i / (q_i - q_(i+1)):
@@ -82,7 +85,7 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, 
     weights[0] = 1.0 / N
     roll = np.roll(np.arange(N), -1)
     GT, GnT = ca.DM(G.T), ca.DM(G[roll].T)
-    Dd, D2d = ca.DM(D), ca.DM(D @ D)
+    Dd, D2d = ca.sparsify(ca.DM(D)), ca.sparsify(ca.DM(D @ D))  # 2x2 blocks: keep sparse
     P = ca.DM(ca.Sparsity.triplet(N, N, list(range(N)), [int(r) for r in roll]), 1.0)  # x_(i+1)
     xd, xdd = ca.mtimes(GT.T, ca.mtimes(Dd, u)), ca.mtimes(GT.T, ca.mtimes(D2d, u))
     x_next = ca.mtimes(P, x)
@@ -138,18 +141,24 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, 
     term = k_loc * W * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2)) + k_glob * W * integral
     if not jacobian:
         return term, None
-    R = ca.DM(shift_matrix(H, N))
-    cols = [k_loc * v for v in local] + [k_glob * wtot] + [k_glob * glob[key] for key in
-                                                            sorted(glob)]
-    S = gram(H, N, ca.horzcat(*cols))
-    jac = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
-    Sw = S[4]
-    jac = jac + ca.mtimes(Sw, D2d) + 2.0 * ca.mtimes([Dd.T, Sw, Dd]) + ca.mtimes(D2d.T, Sw)
-    left = [ca.DM.eye(fourier.size(H)), 2.0 * Dd.T, D2d.T]
-    for m in range(3):
-        A, B, C, E = (S[5 + 4 * m + p] for p in range(4))
-        jac = jac + ca.mtimes(left[m], A + ca.mtimes(B, R) + ca.mtimes(R.T, C + ca.mtimes(E, R)))
-    return term, jac
+    R = ca.sparsify(ca.DM(shift_matrix(H, N)))
+    # columns sharing their left/right multipliers are summed before the product
+    loc = [k_loc * v for v in local]
+
+    def jacobian_with(slope: ca.MX) -> ca.MX:
+        cols = [slope + loc[0] + k_glob * glob[(0, 0)], loc[1] + k_glob * glob[(0, 1)],
+                loc[2] + k_glob * glob[(0, 2)], loc[3] + k_glob * glob[(0, 3)], k_glob * wtot]
+        cols += [k_glob * glob[(m, p)] for m in (1, 2) for p in range(4)]
+        S = gram(H, N, ca.horzcat(*cols))
+        out = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
+        Sw = S[4]
+        out = out + ca.mtimes(Sw, D2d) + 2.0 * ca.mtimes([Dd.T, Sw, Dd]) + ca.mtimes(D2d.T, Sw)
+        for m, left in ((0, 2.0 * Dd.T), (1, D2d.T)):
+            A, B, C, E = (S[5 + 4 * m + p] for p in range(4))
+            out = out + ca.mtimes(left, A + ca.mtimes(B, R) + ca.mtimes(R.T, C + ca.mtimes(E, R)))
+        return out
+
+    return term, jacobian_with
 
 
 def shift_matrix(H: int, N: int) -> np.ndarray:

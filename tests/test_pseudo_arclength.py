@@ -1,0 +1,185 @@
+"""The generic pseudo-arclength driver (continuation/pseudo_arclength.py) on analytic curves
+whose folds, ends and shape are known in closed form; nothing here has a clearance."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from continuation.pseudo_arclength import Continuation, ContinuationOptions
+from formulation.errors import InputError
+
+FOLD_A = 1.0 / math.sqrt(3.0)
+FOLD_W = 2.0 / (3.0 * math.sqrt(3.0))
+
+
+def s_curve(k: float = 1.0):
+    """R(a, w) = A^3 - A - (w - 1) with A = k a: an S in the (w, a) plane with folds at
+    A = +-1/sqrt(3), w = 1 -+ 2/(3 sqrt 3). k rescales the unknown only."""
+    def evaluate(y):
+        A, w = k * y[0], y[1]
+        return np.array([A**3 - A - (w - 1.0)]), np.array([[k * (3.0 * A * A - 1.0), -1.0]])
+    return evaluate
+
+
+def s_residual(y, k: float = 1.0) -> float:
+    A = k * y[0]
+    return abs(A**3 - A - (y[1] - 1.0))
+
+
+def real_roots(w: float) -> np.ndarray:
+    r = np.roots([1.0, 0.0, -1.0, -(w - 1.0)])
+    return np.sort(r[np.abs(r.imag) < 1e-12].real)
+
+
+def run(evaluate, y0, w_min, w_max, scale=(1.0, 1.0), options=ContinuationOptions(), **kw):
+    cont = Continuation(evaluate, np.array(scale, float), options)
+    return cont, list(cont.follow(np.array(y0, float), w_min, w_max, **kw))
+
+
+def sign_changes(values) -> list[int]:
+    """Indices i with a sign change between values[i] and values[i+1]."""
+    v = np.asarray(values)
+    return [i for i in range(v.size - 1) if v[i] * v[i + 1] < 0]
+
+
+def test_s_curve_passes_both_folds_and_locates_them():
+    a0 = real_roots(0.5)[0]  # the only solution at w = 0.5, on the lower branch
+    cont, pts = run(s_curve(), [a0, 0.5], 0.5, 1.5)
+    w = np.array([p.w for p in pts])
+    a = np.array([p.y[0] for p in pts])
+    assert cont.message == "reached w = 1.5"
+    assert w[-1] == 1.5 and abs(a[-1] - real_roots(1.5)[-1]) < 1e-10  # the upper branch
+    tol = ContinuationOptions().tol
+    assert all(s_residual(p.y) <= tol and p.residual <= tol for p in pts)
+    # w goes up, back down, and up again: exactly two turns
+    tw = [p.tangent[-1] for p in pts]
+    folds = sign_changes(tw)
+    assert len(folds) == 2
+    dw = np.sign(np.diff(w))
+    assert dw[0] > 0 and dw[-1] > 0 and np.any(dw < 0)
+    assert np.count_nonzero(np.diff(dw) != 0) == 2
+    # every tangent is a unit null vector of the Jacobian
+    for p in pts:
+        _, J = s_curve()(p.y)
+        assert abs(np.linalg.norm(p.tangent) - 1.0) < 1e-12 and abs(J @ p.tangent)[0] < 1e-8
+    expected = [(-FOLD_A, 1.0 + FOLD_W), (FOLD_A, 1.0 - FOLD_W)]
+    for i, (a_f, w_f) in zip(folds, expected):
+        found = cont.locate(pts[i], pts[i + 1], lambda pt: float(pt.tangent[-1]), tw[i], tw[i + 1])
+        assert found is not None
+        assert abs(found.y[0] - a_f) < 1e-8 and abs(found.w - w_f) < 1e-8, (found.y, a_f, w_f)
+        assert s_residual(found.y) <= tol
+
+
+def test_locate_refuses_an_interval_without_a_sign_change():
+    a0 = real_roots(0.5)[0]
+    cont, pts = run(s_curve(), [a0, 0.5], 0.5, 1.5)
+    g = lambda pt: float(pt.tangent[-1])
+    assert cont.locate(pts[0], pts[1], g, g(pts[0]), g(pts[1])) is None
+
+
+def test_runs_downwards_with_direction_minus_one():
+    a0 = real_roots(1.5)[-1]  # upper branch at w = 1.5
+    cont, pts = run(s_curve(), [a0, 1.5], 0.5, 1.5, direction=-1.0)
+    w = np.array([p.w for p in pts])
+    assert cont.message == "reached w = 0.5" and w[-1] == 0.5
+    assert abs(pts[-1].y[0] - real_roots(0.5)[0]) < 1e-10
+    assert np.diff(w)[0] < 0 and len(sign_changes([p.tangent[-1] for p in pts])) == 2
+    assert np.all((w >= 0.5) & (w <= 1.5))
+
+
+def test_bounds_are_respected_and_landed_on():
+    """From the lower branch at w = 0.9 going up, w rises monotonically towards the fold at
+    1.385 > 1.2, so the run lands on w = 1.2 still on the lower branch."""
+    a0 = real_roots(0.9)[0]
+    cont, pts = run(s_curve(), [a0, 0.9], 0.8, 1.2)
+    w = np.array([p.w for p in pts])
+    assert cont.message == "reached w = 1.2" and w[-1] == 1.2
+    assert np.all((w >= 0.8) & (w <= 1.2)) and np.all(np.diff(w) > 0)
+    assert abs(pts[-1].y[0] - real_roots(1.2)[0]) < 1e-10
+    with pytest.raises(InputError, match="w_min < w_max"):
+        next(Continuation(s_curve(), np.ones(2)).follow(np.array([a0, 0.9]), 1.0, 1.0))
+    with pytest.raises(InputError, match="not a solution"):
+        next(Continuation(s_curve(), np.ones(2)).follow(np.array([a0 + 0.1, 0.9]), 0.5, 1.5))
+
+
+def circle(y):
+    a, w = y
+    return np.array([a * a + (w - 1.0) ** 2 - 0.25]), np.array([[2.0 * a, 2.0 * (w - 1.0)]])
+
+
+def test_closed_curve_stops_on_max_points():
+    options = ContinuationOptions(max_points=150)
+    cont, pts = run(circle, [0.5, 1.0], 0.2, 1.8, options=options)
+    assert len(pts) == 150 and "max_points" in cont.message
+    assert all(abs(circle(p.y)[0][0]) <= options.tol for p in pts)
+    # it went round: w passed both extremes 0.5 and 1.5
+    w = np.array([p.w for p in pts])
+    assert w.max() > 1.5 - 1e-3 and w.min() < 0.5 + 1e-3
+
+
+def test_closed_curve_leaves_through_a_bound():
+    """With the lower bound inside the circle's w range, the run goes over the top (w = 1.5)
+    and comes back down to land on w = 0.7 on the other half."""
+    cont, pts = run(circle, [0.5, 1.0], 0.7, 1.8)
+    assert cont.message == "reached w = 0.7"
+    end = pts[-1].y
+    assert end[1] == 0.7 and abs(end[0] + math.sqrt(0.25 - 0.09)) < 1e-10  # the a < 0 half
+    assert all(abs(circle(p.y)[0][0]) <= ContinuationOptions().tol for p in pts)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"min_step": 0.1, "step": 0.01}, "min_step <= step <= max_step"),
+    ({"max_step": 0.001}, "min_step <= step <= max_step"),
+    ({"growth": 1.0}, "growth must be > 1"),
+    ({"growth": 0.5}, "growth must be > 1"),
+    ({"tol": -1e-10}, "tol must be > 0"),
+    ({"tol": 0.0}, "tol must be > 0"),
+    ({"max_points": 1}, "max_points"),
+    ({"max_angle": float("nan")}, "max_angle"),
+])
+def test_bad_options_raise_input_error(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        ContinuationOptions(**kwargs)
+
+
+@pytest.mark.parametrize("scale", [[0.0, 1.0], [1.0, -1.0], [np.inf, 1.0]])
+def test_bad_scales_raise_input_error(scale):
+    with pytest.raises(InputError, match="scales"):
+        Continuation(s_curve(), np.array(scale))
+
+
+def test_scaling_makes_the_path_independent_of_units():
+    """a -> 1e4 a (a of size 1e-4) with the scale vector [1e-4, 1]: the same path, point for
+    point (without the scale the run does not pass the first fold: measured, it stops there
+    with the step at its minimum)."""
+    a0 = real_roots(0.5)[0]
+    ref_cont, ref = run(s_curve(), [a0, 0.5], 0.5, 1.5)
+    k = 1e4
+    cont, pts = run(s_curve(k), [a0 / k, 0.5], 0.5, 1.5, scale=(1.0 / k, 1.0))
+    assert cont.message == ref_cont.message == "reached w = 1.5"
+    assert abs(len(pts) - len(ref)) <= 3, (len(pts), len(ref))
+    assert all(s_residual(p.y, k) <= ContinuationOptions().tol for p in pts)
+    if len(pts) == len(ref):
+        assert np.allclose([p.y[0] * k for p in pts], [p.y[0] for p in ref], atol=1e-8)
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(shift=st.floats(-2.0, 2.0), stretch=st.floats(0.2, 5.0))
+def test_every_point_is_on_the_curve_property(shift, stretch):
+    """R(a, w) = (a - shift)^3 - (a - shift) - stretch (w - 1) from the lower branch: the run
+    ends on the upper bound on the upper branch, every point a solution."""
+    def evaluate(y):
+        A = y[0] - shift
+        return (np.array([A**3 - A - stretch * (y[1] - 1.0)]),
+                np.array([[3.0 * A * A - 1.0, -stretch]]))
+    w_lo = 1.0 - 2.0 * FOLD_W / stretch
+    w_hi = 1.0 + 2.0 * FOLD_W / stretch
+    a0 = real_roots(1.0 + stretch * (w_lo - 1.0))[0] + shift
+    cont, pts = run(evaluate, [a0, w_lo], w_lo, w_hi)
+    assert cont.message == f"reached w = {w_hi:.8g}"
+    end = real_roots(1.0 + stretch * (w_hi - 1.0))[-1] + shift
+    assert abs(pts[-1].y[0] - end) < 1e-9
+    assert all(abs(evaluate(p.y)[0][0]) <= ContinuationOptions().tol for p in pts)
+    assert len(sign_changes([p.tangent[-1] for p in pts])) == 2
