@@ -83,6 +83,7 @@ class Branch:
     message: str = ""
     evaluations: int = 0
     rejoin: tuple[float, float] | None = None  # w interval where a switched branch came back
+    unconfirmed: int = 0  # test-function sign changes without a critical multiplier
 
     @property
     def q(self) -> int:

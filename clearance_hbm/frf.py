@@ -51,6 +51,11 @@ from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
 from .point import PointOptions, solve_point
 
 
+#: a located period doubling / Neimark-Sacker point must have its critical multiplier(s) this
+#: close to -1 / the unit circle
+CRITICAL_TOL = 1e-3
+
+
 @dataclass(frozen=True)
 class FRFOptions:
     """Options of :func:`frequency_response`.
@@ -352,6 +357,10 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
     else:
         last = branch.points[-1].omega if branch.points else float("nan")
         branch.message = f"{cont.message} (last point at Omega {last / w_r:.8g})"
+    if branch.unconfirmed:
+        branch.message += (f"; {branch.unconfirmed} sign change(s) of a multiplier test function "
+                           "without a critical multiplier (the selection of the Floquet exponents "
+                           "changed) not reported")
     branch.evaluations = cont.evaluations - evals0 + tr.hill_evaluations - hill0
     branch.invalidate()
     return total
@@ -383,13 +392,22 @@ def _locate(branch: Branch, tr: _Tracer, kind: str, a: ContinuationPoint, b: Con
         how = "located"
     fl = cache.get(id(found)) or (tr.floquet(found.y) if options.stability else None)
     detail = how
+    # A sign change of a multiplier test function without a critical multiplier at the located
+    # point comes from the selection of the Floquet exponents changing between two points,
+    # not from a bifurcation: such a zero is not reported (the branch message counts them).
     if kind == NEIMARK_SACKER and fl is not None:
         pair = fl.multipliers[np.argsort(np.abs(np.abs(fl.multipliers) - 1.0))[:2]]
         if np.all(np.abs(pair.imag) < 1e-6):
             return  # a real pair with product 1: not a Neimark-Sacker point
+        if np.max(np.abs(np.abs(pair) - 1.0)) > CRITICAL_TOL:
+            branch.unconfirmed += 1
+            return
         detail += f"; critical pair {pair[0]:.4g}, {pair[1]:.4g}"
     if kind == PERIOD_DOUBLING and fl is not None:
         k = int(np.argmin(np.abs(fl.multipliers + 1.0)))
+        if abs(fl.multipliers[k] + 1.0) > CRITICAL_TOL:
+            branch.unconfirmed += 1
+            return
         detail += f"; multiplier {fl.multipliers[k].real:.6g}"
     coeffs = found.y[:-1].reshape(tr.ndof, tr.settings.size).copy()
     branch.special.append(SpecialPoint(kind, found.w, branch.index, index, coeffs,
