@@ -106,6 +106,14 @@ class Branch:
         """Per point: 1 stable, 0 unstable, -1 not computed."""
         return np.array([-1 if p.stable is None else int(p.stable) for p in self.points])
 
+    def exponents(self, i: int) -> np.ndarray | None:
+        """Floquet exponents of point i in the strip |Im| <= nu/2 (nu = w/q): log(mu) / T with
+        T = q 2 pi / w the response period (the multipliers determine them modulo i nu)."""
+        pt = self.points[i]
+        if pt.multipliers is None:
+            return None
+        return np.log(pt.multipliers.astype(complex)) / (self.q * 2.0 * np.pi / pt.omega)
+
     @cached_property
     def _summaries(self) -> list:
         return [self.solution(i).summary() for i in range(len(self.points))]

@@ -6,8 +6,10 @@ mean. Work is done in scaled variables z = y / scale so that coefficients and fr
 different size count alike in the arc length.
 
 Predictor: the unit tangent, the null vector of the augmented Jacobian J_z = [dR/da dR/dw] diag(
-scale) from a QR factorisation of J_z' (Eq. 24), oriented to keep the direction of the previous
-one, so the path turns at folds without any special treatment. Corrector: Newton on the bordered
+scale) (Eq. 24), oriented to keep the direction of the previous one, so the path turns at folds
+without any special treatment. At the start it comes from a QR factorisation of J_z'; along the
+branch from the bordered system [J_z; t_prev] t = [0; 1], the same null vector at the cost of one
+LU (QR again if that system is singular). Corrector: Newton on the bordered
 system [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent).
 
 Step control: a step is rejected and retried shorter when the corrector fails, when it moved the
