@@ -112,40 +112,69 @@ def floquet(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics
     idx, exps, error = best
     mult = np.exp(exps * period)
     sort = np.argsort(-np.abs(mult), kind="stable")
-    return FloquetResult(exps[sort], mult[sort], V[:, idx][:, sort], score[idx][sort], error)
+    vectors = np.column_stack([V[:, i] if i >= 0 else V[:, -1 - i].conj() for i in idx])
+    scores = np.array([score[i if i >= 0 else -1 - i] for i in idx])
+    return FloquetResult(exps[sort], mult[sort], vectors[:, sort], scores[sort], error)
 
 
 def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """Greedy selection in order of centring, skipping copies (module docstring); returns the
-    chosen indices and their exponents mapped into the strip |Im| <= nu/2."""
+    chosen eigenvector indices (-1 - i for the conjugate of eigenvector i) and their exponents
+    mapped into the strip |Im| <= nu/2.
+
+    The monodromy matrix is real, so its multipliers are closed under conjugation: a complex
+    exponent is taken together with its conjugate (two families, two slots), unless the
+    conjugate is a copy of it (2 Im / nu within ``tol`` of an integer: a self-conjugate family,
+    one real multiplier, one slot, its exponent put exactly on Im = 0 or nu/2). A complex
+    candidate that would need two slots when one is left is passed over.
+    """
     scale = max(1.0, float(np.max(np.abs(lam.real)))) if lam.size else 1.0
+    strip = lambda z: complex(z.real, float(np.mod(z.imag + 0.5 * nu, nu) - 0.5 * nu))
     chosen: list[int] = []
     exps: list[complex] = []
+    taken: list[complex] = []  # raw eigenvalues of the chosen families, conjugates included
+    used: set[int] = set()  # eigenvalue indices taken (a complex one with its conjugate)
+
+    def is_copy(z: complex) -> bool:
+        # a copy sits a nonzero whole number of nu away; two distinct eigenvalues at the same
+        # place are two (nearly degenerate) families, e.g. two real multipliers close together
+        for w in taken:
+            shift = (z.imag - w.imag) / nu
+            if abs(z.real - w.real) <= 1e-6 * scale and round(shift) != 0 and \
+                    abs(shift - round(shift)) <= tol:
+                return True
+        return False
+
     for i in order:
-        li = lam[i]
-        copy = False
-        for j in chosen:
-            shift = (li.imag - lam[j].imag) / nu
-            if abs(li.real - lam[j].real) <= 1e-6 * scale and abs(shift - round(shift)) <= tol:
-                copy = True
-                break
-        if not copy:
-            chosen.append(int(i))
-            im = float(np.mod(li.imag + 0.5 * nu, nu) - 0.5 * nu)
-            exps.append(complex(li.real, im))
-        if len(chosen) == count:
+        if len(exps) >= count:
             break
-    # An exponent whose conjugate is a copy of it by the same test (2 Im / nu within tol of an
-    # integer) belongs to a self-conjugate family: it lies exactly on Im = nu/2 and its
-    # multiplier is real, so the truncation's small offset is removed. A genuine complex pair
-    # with arg(mu) near pi fails the test and keeps both members.
-    exps = [complex(e.real, np.sign(e.imag) * 0.5 * nu)
-            if e.imag != 0.0 and abs(2.0 * abs(e.imag) / nu - 1.0) <= tol else e for e in exps]
-    if len(chosen) < count:  # every remaining one looked like a copy: take the best-centred
+        if int(i) in used:
+            continue
+        li = complex(lam[i])
+        if is_copy(li):
+            continue
+        e = strip(li)
+        # its conjugate is a copy of it only at Im = nu/2 (shift -1); near Im = 0 the conjugate
+        # is a distinct family (a genuine pair) unless the eigenvalue is real
+        half = 2.0 * e.imag / nu
+        self_conjugate = e.imag == 0.0 or (round(half) != 0 and abs(half - round(half)) <= tol)
+        partner = int(np.argmin(np.abs(lam - li.conjugate())))
+        if self_conjugate:
+            chosen.append(int(i))
+            exps.append(complex(e.real, 0.5 * nu * round(2.0 * e.imag / nu)))
+            taken.append(li)
+            used.add(int(i))
+            if li.imag != 0.0:
+                used.add(partner)  # its conjugate is a copy of it
+        elif len(exps) + 2 <= count:
+            chosen += [int(i), -1 - int(i)]  # -1 - i: the conjugate of eigenvector i
+            exps += [e, e.conjugate()]
+            taken += [li, li.conjugate()]
+            used.update((int(i), partner))
+    if len(exps) < count:  # every remaining one looked like a copy: take the best-centred
         for i in order:
-            if int(i) not in chosen and len(chosen) < count:
+            if int(i) not in chosen and -1 - int(i) not in chosen and len(exps) < count:
                 chosen.append(int(i))
-                exps.append(complex(lam[i].real, float(np.mod(lam[i].imag + 0.5 * nu, nu)
-                                                        - 0.5 * nu)))
+                exps.append(strip(complex(lam[i])))
     return np.array(chosen), np.array(exps)

@@ -177,3 +177,54 @@ def test_liouville_error_is_truncation():
         D0, D1, D2 = (m.full() for m in hb.hill(sol.coefficients.ravel(), 1.4, p))
         errors.append(floquet(D0, D1, D2, 1, H, 1.4, model.C / model.I).liouville_error)
     assert errors[0] > errors[1] > errors[2] and errors[2] < errors[0] / 5, errors
+
+
+def test_selection_never_takes_a_lone_complex_exponent():
+    """The monodromy matrix is real, so its multipliers are real or come in conjugate pairs.
+    With one slot left, a complex candidate (which needs two) is passed over for the next real
+    one; the selection once filled the slot with half a pair on the 10-inertia chain."""
+    from continuation.floquet import _select
+
+    nu = 1.0
+    lam = np.array([-0.1 + 0.0j, -0.2 + 0.3j, -0.2 - 0.3j, -0.05 + 0.0j, -0.3 + 0.7j])
+    order = np.arange(lam.size)  # centring order as listed
+    idx, exps = _select(lam, order, 2, nu, 1e-3)
+    assert sorted(exps.real) == [-0.1, -0.05] and np.all(exps.imag == 0.0), exps
+    idx, exps = _select(lam, order, 3, nu, 1e-3)
+    assert sorted(np.round(exps, 12), key=lambda z: (z.real, z.imag)) == \
+        [-0.2 - 0.3j, -0.2 + 0.3j, -0.1 + 0.0j]
+
+
+def test_near_degenerate_real_multipliers_are_two_families():
+    """Two distinct real exponents at nearly the same place (two negative real multipliers
+    close together) are two families, not copies of one."""
+    from continuation.floquet import _select
+
+    nu = 1.0
+    lam = np.array([0.0136 + 0.5j, 0.0136 - 0.5j, 0.0136005 + 0.5j, 0.0136005 - 0.5j])
+    idx, exps = _select(lam, np.arange(4), 2, nu, 1e-3)
+    assert len(set(np.round(exps.real, 8))) == 2, exps
+
+
+def test_selected_multipliers_are_closed_under_conjugation():
+    """The monodromy matrix is real: its multipliers come in conjugate pairs or are real. The
+    selection takes a complex exponent with its conjugate, so a lone complex multiplier (which
+    the selection once produced on multi-DOF chains) cannot appear."""
+    from formulation.model_io import load_model
+
+    model = load_model("clearance_hbm/examples/clutch_and_gear.toml")
+    w_r = model.reference_frequency()
+    settings = HBSettings(12, 256)
+    hb = build_residual(model, settings)
+    p = hb.parameter_vector(model)
+    eq = numeric_equations(model)
+    trace = float(np.trace(np.linalg.solve(eq.M, eq.C)))
+    for Omega in (0.45, 0.62, 0.8):
+        sol = solve_point(model, Omega * w_r, settings)
+        assert sol.converged
+        D0, D1, D2 = (m.full() for m in hb.hill(sol.coefficients.ravel(), Omega * w_r, p))
+        fl = floquet(D0, D1, D2, model.ndof, 12, Omega * w_r, trace)
+        mu = fl.multipliers
+        assert mu.size == 2 * model.ndof
+        for m in mu[np.abs(mu.imag) > 1e-12]:
+            assert np.min(np.abs(mu - np.conj(m))) < 1e-12 * max(1.0, abs(m)), mu
