@@ -76,8 +76,9 @@ def sx_graph(model):
     return ca.Function("sx", [a, w], [R, ca.jacobian(R, a), ca.jacobian(R, w)])
 
 
-def ten_dof_chain():
-    """10 inertias in a semi-definite chain, 3 clearances among 9 joints (9 relative DOF)."""
+def ten_dof_chain(c: float = 0.02):
+    """10 inertias in a semi-definite chain, 3 clearances (alpha 0.2, b 0.1) among 9 joints (9
+    relative DOF), dampers c across every joint."""
     from formulation import (Clearance, ClearanceSpring, Damper, Excitation, Spring, Torque,
                              TorsionalChain)
 
@@ -87,7 +88,7 @@ def ten_dof_chain():
             conns.append(ClearanceSpring(i, i + 1, 1.0 + i, Clearance.symmetric(0.2, 0.1)))
         else:
             conns.append(Spring(i, i + 1, 2.0 + i))
-        conns.append(Damper(i, i + 1, 0.02))
+        conns.append(Damper(i, i + 1, c))
     return TorsionalChain(tuple(1.0 + 0.1 * i for i in range(10)), tuple(conns),
                           (Torque(0, Excitation.single(0.05, 0.02)), Torque(9, Excitation(-0.05))))
 

@@ -30,26 +30,13 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from clearance_hbm.frf import FRFOptions, frequency_response  # noqa: E402
-from formulation import (Clearance, ClearanceSpring, Damper, Excitation, HBSettings,  # noqa: E402
-                         Spring, Torque, TorsionalChain, cases)
+from bench_foundation import ten_dof_chain as chain  # noqa: E402
+from formulation import HBSettings, cases  # noqa: E402
 from formulation.residual import HarmonicBalance  # noqa: E402
 from simulation import simulate  # noqa: E402
 
 NLVIB_OCTAVE = (0.017, 0.043)  # s per point, Fig. 14 curve, H = 12, N = 256, quoted in issue 3
 NLVIB_PY = (0.11, 0.21)
-
-
-def chain(c: float) -> TorsionalChain:
-    """10 inertias, springs and 3 clearances (alpha 0.2, b 0.1) in series, dampers c."""
-    conns = []
-    for i in range(9):
-        if i in (0, 4, 7):
-            conns.append(ClearanceSpring(i, i + 1, 1.0 + i, Clearance.symmetric(0.2, 0.1)))
-        else:
-            conns.append(Spring(i, i + 1, 2.0 + i))
-        conns.append(Damper(i, i + 1, c))
-    return TorsionalChain(tuple(1.0 + 0.1 * i for i in range(10)), tuple(conns),
-                          (Torque(0, Excitation.single(0.05, 0.02)), Torque(9, Excitation(-0.05))))
 
 
 def curve(model, w0: float, w1: float, **options):

@@ -38,12 +38,7 @@ def plot_time_history(path: str | Path, t: np.ndarray, series: dict[str, np.ndar
     ax.set_ylabel("delta (rad)")
     ax.set_title(title, fontsize=10)
     ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, path)
 
 
 # -- frequency responses ------------------------------------------------------------------------
@@ -148,6 +143,13 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
                  f"frequency response: {', '.join(names)} of delta", fontsize=10)
     if handles:
         ax.legend(handles=handles, loc="best", fontsize=8)
+    return _save(fig, ax, path)
+
+
+def _save(fig, ax, path: Path) -> Path:
+    """Grid, layout, write (creating the folder), close: the end of every plot here."""
+    import matplotlib.pyplot as plt
+
     ax.grid(alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
