@@ -300,7 +300,7 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
     cont = tr.continuation
     evals0, hill0 = cont.evaluations, tr.hill_evaluations
     w_r = response.reference_frequency
-    prev: tuple[ContinuationPoint, FloquetResult | None, float, float, float] | None = None
+    prev: tuple[ContinuationPoint, float, float, float] | None = None
     odd_prev = None
     z_first = None
     for cp in cont.follow(y0, w_lo, w_hi, direction or 1.0, direction_vec):
@@ -314,7 +314,7 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
         g_pd = _pd_test(fl) if fl is not None else 1.0
         g_ns = _ns_test(fl) if fl is not None and tr.ndof > 1 else 1.0
         if prev is not None:
-            p_cp, p_fl, p_f, p_pd, p_ns = prev
+            p_cp, p_f, p_pd, p_ns = prev
             index = len(branch.points) - 2
             if p_f * g_f < 0:
                 _locate(branch, tr, FOLD, p_cp, cp, p_f, g_f, index, options)
@@ -322,12 +322,12 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
                 _locate(branch, tr, PERIOD_DOUBLING, p_cp, cp, p_pd, g_pd, index, options)
             if fl is not None and p_ns * g_ns < 0:
                 _locate(branch, tr, NEIMARK_SACKER, p_cp, cp, p_ns, g_ns, index, options)
-        prev = (cp, fl, g_f, g_pd, g_ns)
-        if branch.parent is not None and odd_prev is not None:
+        prev = (cp, g_f, g_pd, g_ns)
+        odd = _odd_part(cp.y, tr) if branch.parent is not None else None
+        if odd is not None and odd_prev is not None:
             # a switched branch is back on its parent where its odd harmonics pass through
             # zero: beyond, the same orbits follow shifted by the parent's period (the
             # pitchfork's other side), so consecutive odd parts turn anti-parallel
-            odd = _odd_part(cp.y, tr)
             if odd @ odd_prev < 0:
                 branch.points.pop()
                 total -= 1
@@ -341,9 +341,7 @@ def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarra
                 branch.message = (f"returned to the period-{branch.q // 2} branch between Omega "
                                   f"{branch.rejoin[0] / w_r:.6g} and {branch.rejoin[1] / w_r:.6g}")
                 break
-            odd_prev = odd
-        elif branch.parent is not None:
-            odd_prev = _odd_part(cp.y, tr)
+        odd_prev = odd
         if progress is not None:
             progress(Progress(branch.index, branch.q, cp.w, cp.w / w_r, len(branch.points),
                               total, len(response.special_points), time.perf_counter() - clock))

@@ -156,6 +156,16 @@ def test_naive_control_is_a_correction():
 
 
 # -- the Jacobian -------------------------------------------------------------------------------
+def central_differences(law: Clearance, u: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """Central differences of the corrected map (N = 256) in every coefficient."""
+    fd = np.empty((SIZE, SIZE))
+    for j in range(SIZE):
+        e = np.zeros(SIZE)
+        e[j] = step
+        fd[:, j] = (evaluate(law, u + e, 256, True) - evaluate(law, u - e, 256, True)) / (2 * step)
+    return fd
+
+
 def jacobian(law: Clearance, u: np.ndarray, N: int = 256, correct: bool = True
              ) -> tuple[np.ndarray, np.ndarray]:
     g, J = harmonic_map(law, H, N, True, correct)(u, law.alpha, law.b_plus, law.b_minus)
@@ -172,12 +182,7 @@ def test_jacobian_equals_central_differences(law, motion):
     assert x.max() > law.b_plus and x.min() < -law.b_minus  # crossings of both transitions
     g, J = jacobian(law, u)
     assert np.allclose(g, evaluate(law, u, 256, True), rtol=0, atol=1e-15)
-    step = 1e-6
-    fd = np.empty_like(J)
-    for j in range(SIZE):
-        e = np.zeros(SIZE)
-        e[j] = step
-        fd[:, j] = (evaluate(law, u + e, 256, True) - evaluate(law, u - e, 256, True)) / (2 * step)
+    fd = central_differences(law, u)
     rel = np.linalg.norm(J - fd) / np.linalg.norm(J)
     assert rel < 1e-6, rel
 
@@ -189,12 +194,7 @@ def test_jacobian_equals_central_differences_property(c0, c1, s2, bm, alpha):
     law = Clearance(alpha, 0.15, bm)
     u = coefficients(c0, c1, 0.05, 0.0, s2, 0.01, -0.01)
     _, J = jacobian(law, u)
-    step = 1e-6
-    fd = np.empty_like(J)
-    for j in range(SIZE):
-        e = np.zeros(SIZE)
-        e[j] = step
-        fd[:, j] = (evaluate(law, u + e, 256, True) - evaluate(law, u - e, 256, True)) / (2 * step)
+    fd = central_differences(law, u)
     assert np.linalg.norm(J - fd) / np.linalg.norm(J) < 1e-6
 
 
