@@ -151,6 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sim.add_argument("--progress", action="store_true",
                      help="progress lines on stderr even when it is not a terminal")
+    study = sub.add_parser("study", help="run one of the paper's studies (figures and tables) "
+                           "into studies_out/NAME; 'list' shows them, 'all' runs every one")
+    study.add_argument("name", help="study name (see 'clearance-hbm study list'), list or all")
+    study.add_argument("--quick", action="store_true",
+                       help="reduced version (fewer frequencies / harmonics), seconds per study")
+    study.add_argument("--out", default=None, metavar="DIR",
+                       help="output folder (default studies_out/NAME; with 'all', DIR/NAME)")
+    study.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return parser
 
 
@@ -403,6 +411,30 @@ def run_validate(args: argparse.Namespace) -> int:
     return 0 if all(r.passes(tol) for r in rows) else 1
 
 
+def run_study_command(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import studies
+    from studies.runner import DEFAULT_ROOT, StudyOptions, run_study
+
+    if args.name == "list":
+        for name in studies.STUDIES:
+            print(f"{name:<10} {studies.load(name).TITLE}")
+        return 0
+    names = list(studies.STUDIES) if args.name == "all" else [args.name]
+    modules = [studies.load(n) for n in names]  # unknown names fail before anything runs
+    for module in modules:
+        if args.out is None:
+            out = None
+        else:
+            out = Path(args.out) / module.NAME if args.name == "all" else Path(args.out)
+        run_study(module.run, module.NAME, module.TITLE,
+                  StudyOptions(args.quick, out, args.quiet))
+    if args.name == "all" and not args.quiet:
+        print(f"all {len(modules)} studies written under {args.out or DEFAULT_ROOT}/")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -411,7 +443,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
-                "validate": run_validate}[args.command](args)
+                "validate": run_validate, "study": run_study_command}[args.command](args)
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)
         return 2

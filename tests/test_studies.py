@@ -1,0 +1,141 @@
+"""The studies' shared machinery (registry, runner, command line, sweeps) and the Figs. 6-7
+study; each other study has its own test file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import studies
+from clearance_hbm.cli import main as cli_main
+from formulation import cases
+from formulation.models import SdofModel
+from studies import fig6_7_backlash, runner
+from studies.sweeps import (concat, curve_gap, hbm_at_sweep, hbm_curve, samples_for,
+                            simulation_sweep)
+
+
+def quick(module, tmp_path):
+    return runner.run_study(module.run, module.NAME, module.TITLE,
+                            runner.StudyOptions(quick=True, out=tmp_path, quiet=True))
+
+
+# -- registry and command line ---------------------------------------------------------------
+@pytest.mark.parametrize("name", list(studies.STUDIES))
+def test_every_registered_study_is_a_complete_module(name):
+    m = studies.load(name)
+    assert m.NAME == name
+    assert m.TITLE and m.__doc__ and callable(m.run) and callable(m.main)
+
+
+def test_unknown_study_is_one_line_error_exit_2(capsys):
+    assert cli_main(["study", "fig99"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown study 'fig99'" in err and "fig8" in err and "Traceback" not in err
+
+
+def test_study_list_names_every_study(capsys):
+    assert cli_main(["study", "list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in studies.STUDIES)
+
+
+def test_study_help_exits_0(capsys):
+    assert fig6_7_backlash.main(["--help"]) == 0
+    assert "--quick" in capsys.readouterr().out
+
+
+# -- runner --------------------------------------------------------------------------------
+def test_runner_writes_csv_and_summary_with_non_finite_as_null(tmp_path):
+    def run(study):
+        study.report("x", np.float64(1.5))
+        study.report("bad", float("nan"))
+        study.report("v", np.array([1, 2]))
+        study.write_csv("t.csv", {"a": [1.0, float("inf")], "b": ["u", "v"]})
+        study.note("a note")
+
+    s = runner.run_study(run, "t", "T", runner.StudyOptions(out=tmp_path, quiet=True))
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == s
+    assert s["numbers"] == {"x": 1.5, "bad": None, "v": [1, 2]} and s["notes"] == ["a note"]
+    assert (tmp_path / "t.csv").read_text().splitlines() == ["a,b", "1.0,u", ",v"]
+
+
+def test_runner_refuses_ragged_columns(tmp_path):
+    study = runner.Study("t", "T", runner.StudyOptions(out=tmp_path, quiet=True))
+    with pytest.raises(ValueError, match="unequal length"):
+        study.write_csv("t.csv", {"a": [1, 2], "b": [1]})
+
+
+def test_concat_pads_missing_columns():
+    t = concat({"a": [1], "b": [2]}, {"a": [3], "c": [4]})
+    assert t == {"a": [1, 3], "b": [2, None], "c": [None, 4]}
+
+
+def test_samples_for_harmonics():
+    assert samples_for(12) == 256 and samples_for(24) == 512 and samples_for(1) == 64
+    assert all(samples_for(h) >= 10 * (2 * h + 1) for h in range(1, 40))
+
+
+# -- sweeps against the exact linear solution --------------------------------------------------
+def test_sweep_of_linear_model_is_the_closed_form():
+    """alpha = 1: delta = F_m + F_p |G| sin(...), |G| = 1 / |1 - W^2 + 2 i zeta W|."""
+    zeta, Fm, Fp = 0.05, 0.1, 0.02
+    model = SdofModel.normalised(zeta=zeta, alpha=1.0, b=0.1, Fm=Fm, Fp=Fp)
+    W = np.array([0.5, 0.9, 1.3])
+    sweep = simulation_sweep(model, W, "NSU")
+    amp = Fp / np.abs(1 - W ** 2 + 2j * zeta * W)
+    assert np.all(sweep.period == 1)
+    np.testing.assert_allclose(sweep["max"], Fm + amp, atol=1e-8)
+    np.testing.assert_allclose(sweep["min"], Fm - amp, atol=1e-8)
+    np.testing.assert_allclose(sweep["rms"], amp / math.sqrt(2), atol=1e-8)
+    ref = hbm_at_sweep(model, sweep, 4)
+    np.testing.assert_allclose(ref["max"], Fm + amp, atol=1e-9)
+
+
+def test_curve_gap_measures_distance_to_the_linear_curve():
+    zeta, Fm, Fp = 0.05, 0.1, 0.02
+    model = SdofModel.normalised(zeta=zeta, alpha=1.0, b=0.1, Fm=Fm, Fp=Fp)
+    curve = hbm_curve(model, 0.5, 1.5, harmonics=2, stability=False, switching=False)
+    W = 1.0
+    exact = Fm + Fp / abs(1 - W ** 2 + 2j * zeta * W)
+    assert curve_gap(curve, W, exact) < 1e-3 * exact
+    assert abs(curve_gap(curve, W, exact + 0.05) - 0.05) < 1e-3
+    assert curve_gap(curve, 2.0, exact) == math.inf
+
+
+def test_sweep_refuses_bad_frequencies():
+    from formulation.errors import InputError
+
+    with pytest.raises(InputError):
+        simulation_sweep(cases.case1(), [0.5, -1.0], "NSU")
+
+
+# -- Figs. 6 and 7 -----------------------------------------------------------------------------
+def test_fig6_7_quick(tmp_path):
+    s = quick(fig6_7_backlash, tmp_path)
+    n = s["numbers"]
+    # HBM n_max = 12 against simulation at every sweep point (independent check)
+    assert n["case1_max_error_hbm12_vs_simulation"] < 1e-4
+    assert n["case2_max_error_hbm12_vs_simulation"] < 1e-4
+    # Case 1 single-sided and softening below 1; Case 2 double-sided, hardened peak near 0.83
+    assert not n["case1_double_sided_nmax12"] and 0.85 < n["case1_peak_Omega_nmax12"] < 1.0
+    assert n["case2_double_sided_nmax12"] and 0.78 < n["case2_peak_Omega_nmax12"] < 0.88
+    # every simulated point lies on the drawn curve (no branch missed by the continuation)
+    assert n["case1_max_gap_simulation_to_curve"] < 2e-3
+    assert n["case2_max_gap_simulation_to_curve"] < 2e-3
+    assert s["parameters"]["Case 1"]["inferred"] and s["parameters"]["Case 2"]["inferred"]
+    for f in ("case1.png", "case2.png", "case1_hbm.csv", "case2_simulation.csv"):
+        assert (tmp_path / f).stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_fig6_7_full(tmp_path):
+    s = runner.run_study(fig6_7_backlash.run, fig6_7_backlash.NAME, fig6_7_backlash.TITLE,
+                         runner.StudyOptions(out=tmp_path, quiet=True))
+    n = s["numbers"]
+    assert n["case1_max_error_hbm12_vs_simulation"] < 1e-3
+    assert n["case2_max_error_hbm12_vs_simulation"] < 1e-3
