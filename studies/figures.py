@@ -79,8 +79,10 @@ def draw_transitions(ax, b_plus: float, b_minus: float | None = None) -> None:
     b_minus = b_plus if b_minus is None else b_minus
     for level, name in ((b_plus, "+b"), (-b_minus, "-b")):
         ax.axhline(level, color="0.5", lw=0.8, ls="-.")
-        ax.annotate(name, (1.0, level), xycoords=("axes fraction", "data"),
-                    textcoords="offset points", xytext=(3, -3), fontsize=8, color="0.4")
+        # clipped: a label of a level outside the y-limits would push tight_layout around
+        ax.annotate(name, (0.999, level), xycoords=("axes fraction", "data"),
+                    textcoords="offset points", xytext=(4, -3), fontsize=8, color="0.4",
+                    annotation_clip=True)
 
 
 def finish_axes(ax, quantity: str | None = None, xlabel: bool = True, legend: bool = True,

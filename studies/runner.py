@@ -85,14 +85,16 @@ class Study:
         self._print(f"  {text if text is not None else key}: {_show(value)}")
         return value
 
-    def describe(self, label: str, parameters: Mapping[str, Any], inferred: bool) -> None:
-        """Record a parameter set; say when it is our reading of the text (cases.md)."""
+    def describe(self, label: str, parameters: Mapping[str, Any], inferred: bool,
+                 why: str = "Table 3 is missing; see ../shared/reference/cases.md") -> None:
+        """Record a parameter set; say when it is our reading of the text (cases.md) or an
+        assumption, and ``why``."""
         self.parameters[label] = {**{k: _plain(v) for k, v in parameters.items()},
-                                  "inferred": bool(inferred)}
+                                  "inferred": bool(inferred),
+                                  **({"why_inferred": why} if inferred else {})}
         shown = ", ".join(f"{k} {_show(v)}" for k, v in parameters.items())
         self._print(f"  parameters ({label}): {shown}"
-                    + (" [INFERRED: Table 3 is missing; see ../shared/reference/cases.md]"
-                       if inferred else " [stated in the paper]"))
+                    + (f" [INFERRED: {why}]" if inferred else " [stated in the paper]"))
 
     # -- files ---------------------------------------------------------------------------------
     def path(self, name: str) -> Path:
@@ -145,7 +147,8 @@ class Study:
 
 
 def _plain(value: Any) -> Any:
-    """JSON-safe copy: numpy scalars and arrays to Python, non-finite floats to None."""
+    """JSON-safe copy: numpy scalars and arrays to Python, NaN to None, infinities to the
+    strings "inf" / "-inf" (JSON has no infinity; an infinite crossover frequency is a result)."""
     if isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):
@@ -155,7 +158,9 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
+        if math.isnan(value):
+            return None
+        return float(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
     return value
 
 
@@ -170,8 +175,11 @@ def _show(value: Any) -> str:
 
 
 def _cell(value: Any) -> Any:
+    """CSV text: floats exact (repr), infinities as inf / -inf, NaN and None empty."""
     if isinstance(value, (float, np.floating)):
-        return repr(float(value)) if math.isfinite(value) else ""
+        if math.isnan(value):
+            return ""
+        return repr(float(value)) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
     if value is None:
         return ""
     return value

@@ -49,19 +49,21 @@ def test_study_help_exits_0(capsys):
 
 
 # -- runner --------------------------------------------------------------------------------
-def test_runner_writes_csv_and_summary_with_non_finite_as_null(tmp_path):
+def test_runner_writes_csv_and_summary_nan_as_empty_inf_as_inf(tmp_path):
     def run(study):
         study.report("x", np.float64(1.5))
         study.report("bad", float("nan"))
         study.report("v", np.array([1, 2]))
-        study.write_csv("t.csv", {"a": [1.0, float("inf")], "b": ["u", "v"]})
+        study.report("G", float("inf"))
+        study.write_csv("t.csv", {"a": [1.0, float("inf"), float("nan")], "b": ["u", "v", "w"]})
         study.note("a note")
 
     s = runner.run_study(run, "t", "T", runner.StudyOptions(out=tmp_path, quiet=True))
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk == s
-    assert s["numbers"] == {"x": 1.5, "bad": None, "v": [1, 2]} and s["notes"] == ["a note"]
-    assert (tmp_path / "t.csv").read_text().splitlines() == ["a,b", "1.0,u", ",v"]
+    assert s["numbers"] == {"x": 1.5, "bad": None, "v": [1, 2], "G": "inf"}
+    assert s["notes"] == ["a note"]
+    assert (tmp_path / "t.csv").read_text().splitlines() == ["a,b", "1.0,u", "inf,v", ",w"]
 
 
 def test_runner_refuses_ragged_columns(tmp_path):
