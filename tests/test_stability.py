@@ -13,7 +13,7 @@ from formulation.residual import HBSettings
 def test_linear_solution_multipliers_are_exact():
     zeta, w = 0.05, 0.7
     model = SdofModel.normalised(zeta=zeta, alpha=1.0, b=0.1, Fm=0.1, Fp=0.02)
-    sol = solve_point(model, w, HBSettings(6, 64))
+    sol = solve_point(model, w, HBSettings(6, 256))
     T = 2 * math.pi / w
     lam = -zeta + 1j * math.sqrt(1 - zeta ** 2)
     expected = np.exp(np.array([lam, lam.conjugate()]) * T)
