@@ -44,6 +44,10 @@ METHODS = ("DOP853", "RK45")
 _EPS = np.finfo(float).eps
 
 
+#: a polished p-periodic state counts as q-periodic (q < p) within max(steady_tol, this * rtol)
+SHORTER_PERIOD_RTOL = 1e3
+
+
 @dataclass(frozen=True)
 class SimulationOptions:
     """Integrator and steady-state settings (validated when built).
@@ -586,7 +590,11 @@ def simulate(model: Model, omega: float, initial_state: np.ndarray | None = None
     multipliers = None
     if converged:
         y, change, multipliers = _polish(system, y, ts, p, change)
-        q = _shortest_period(system, y, ts, p, tol)
+        # The polished state is a fixed point of the integrated p-period map, which is not the
+        # p-th power of the integrated 1-period map: their difference (the integration error,
+        # ~rtol) is amplified by 1 / |1 + mu| next to a period doubling, so a period-1 orbit
+        # can miss tol on the 1-period check. A genuine longer period repeats far worse.
+        q = _shortest_period(system, y, ts, p, max(tol, SHORTER_PERIOD_RTOL * options.rtol))
         if q < p:
             period = p = q
             y, change, multipliers = _polish(system, y, ts, p, change)

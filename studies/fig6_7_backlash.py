@@ -53,15 +53,10 @@ def one_case(study: runner.Study, label: str, model, Omega: tuple[float, float],
                                             response_columns(curves[1], "HBM n_max=1")))
     study.write_csv(f"{tag}_simulation.csv", concat(nsu.columns(), nsd.columns()))
 
-    fig, axes = figures.figure(3, 1)
-    for ax, q in zip(axes, QUANTITIES):
-        figures.draw_hbm(ax, curves[12], q, figures.HBM12, "-", "k", periods=(1,))
-        figures.draw_hbm(ax, curves[1], q, figures.HBM1, "-.", "tab:blue", periods=(1,))
-        figures.draw_sweep(ax, nsd, q)
-        figures.draw_sweep(ax, nsu, q)
-        figures.draw_transitions(ax, model.clearance.b_plus, model.clearance.b_minus)
-        figures.finish_axes(ax, q, xlabel=ax is axes[-1], legend=ax is axes[0])
-    axes[0].set_title(f"{label} (alpha = 0, inferred parameters)", fontsize=10)
+    fig, _ = figures.extremes_figure(
+        [figures.Curve(curves[12], figures.HBM12, "-", "k"),
+         figures.Curve(curves[1], figures.HBM1, "-.", "tab:blue")], [nsd, nsu],
+        model.clearance, f"{label} (alpha = 0, inferred parameters)")
     study.save_figure(fig, f"{tag}.png")
 
     found: dict[str, float] = {}

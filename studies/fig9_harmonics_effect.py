@@ -23,7 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from clearance_hbm.branch import PERIOD_DOUBLING, FrequencyResponse
-from formulation import cases, fourier
+from formulation import cases
 
 from . import figures, runner
 from .fig6_7_backlash import QUANTITIES, peak, peak_min
@@ -35,9 +35,6 @@ NAME = "fig9"
 TITLE = "Fig. 9: HBM n_max 1 vs 12 against NSU/NSD, Case 2 (alpha = 0.25)"
 #: the paper's super-harmonic regime "0.0 < Omega < 0.5"
 SUPER_LIMIT = 0.5
-#: share of the motion in harmonics of w / p that are not multiples of w, below which a
-#: simulated orbit of reported period p is a period-1 orbit
-SUBHARMONIC_FLOOR = 1e-3
 
 
 def db_difference(curve12: FrequencyResponse, curve1: FrequencyResponse, quantity: str,
@@ -88,30 +85,14 @@ def doubling_intervals(response: FrequencyResponse, end: float) -> list[tuple[fl
     return [(pd[i], pd[i + 1] if i + 1 < len(pd) else end) for i in range(0, len(pd), 2)]
 
 
-def orbit_periods(sweep: SimulationSweep) -> np.ndarray:
-    """The sweep's periods, except that an orbit reported with period p > 1 whose motion has no
-    harmonics of w / p other than multiples of w (share below SUBHARMONIC_FLOOR) counts as
-    period 1. The simulation's period detection can accept p = 2 for a period-1 orbit next to
-    a period doubling (a multiplier near -1 makes y_k ~ y_(k-2) long before y_k ~ y_(k-1))."""
-    out = sweep.period.copy()
-    for i, (p, c) in enumerate(zip(sweep.period, sweep.coefficients)):
-        if p > 1 and c is not None:
-            a = fourier.amplitudes(c)
-            k = np.arange(1, a.size + 1)
-            total = float(np.sum(a**2))
-            if total > 0 and np.sqrt(np.sum(a[k % p != 0] ** 2) / total) < SUBHARMONIC_FLOOR:
-                out[i] = 1
-    return out
-
-
 def sweep_errors(model, sweeps: Sequence[SimulationSweep]) -> dict[str, float]:
     """Largest |NS - HBM(n_max = 12)| in max/mean/min at the sweeps' periodic points, the HBM
     solved at each simulated frequency with the simulated period (orbits of period 1 and longer
-    apart, by :func:`orbit_periods`)."""
+    apart)."""
     worst = {"period1": np.nan, "longer": np.nan, "period1_Omega": np.nan}
     for s in sweeps:
         ref = hbm_at_sweep(model, s, 12)
-        periods = orbit_periods(s)
+        periods = s.period
         for key, sel in (("period1", periods == 1), ("longer", periods > 1)):
             d = np.max([np.abs(s[q] - ref[q]) for q in QUANTITIES], axis=0)
             d = np.where(sel, d, np.nan)
@@ -138,21 +119,18 @@ def run(study: runner.Study) -> None:
     study.write_csv("simulation.csv", concat(nsu.columns(), nsd.columns()))
     shaded = doubling_intervals(curves[12], span[1])
 
-    fig, axes = figures.figure(3, 1)
-    for ax, q in zip(axes, QUANTITIES):
+    def shade(ax) -> None:
         for k, (lo, hi) in enumerate(shaded):
             ax.axvspan(lo, hi, color="0.9", zorder=0,
                        label="tau_p solution unstable (period doubling)" if k == 0 else None)
-        figures.draw_hbm(ax, curves[12], q, figures.HBM12, "-", "k", periods=(1,))
-        figures.draw_hbm(ax, curves[1], q, figures.HBM1, "-.", "tab:blue", periods=(1,))
-        if switching:
-            figures.draw_hbm(ax, curves[12], q, "HBM (n_max = 12), period 2 tau_p", "-",
-                             "tab:green", lw=0.9, periods=(2, 4))
-        figures.draw_sweep(ax, nsd, q)
-        figures.draw_sweep(ax, nsu, q)
-        figures.draw_transitions(ax, model.clearance.b_plus, model.clearance.b_minus)
-        figures.finish_axes(ax, q, xlabel=ax is axes[-1], legend=ax is axes[0])
-    axes[0].set_title("Case 2 (alpha = 0.25, inferred parameters)", fontsize=10)
+
+    lines = [figures.Curve(curves[12], figures.HBM12, "-", "k"),
+             figures.Curve(curves[1], figures.HBM1, "-.", "tab:blue")]
+    if switching:
+        lines.append(figures.Curve(curves[12], "HBM (n_max = 12), period 2 tau_p", "-",
+                                   "tab:green", periods=(2, 4), lw=0.9))
+    fig, _ = figures.extremes_figure(lines, [nsd, nsu], model.clearance,
+                                     "Case 2 (alpha = 0.25, inferred parameters)", shade)
     study.save_figure(fig, "fig9.png")
 
     # -- n_max = 1 against n_max = 12 -------------------------------------------------------------
@@ -191,12 +169,9 @@ def run(study: runner.Study) -> None:
                      "period-2 branches reached by switching (Omega range)")
         study.report("period4_branches", len(branch_spans(curves[12], 4)),
                      "period-4 branches reached by switching (a further doubling)")
-    odd, consistent, mismatch, relabelled = [], 0, [], []
+    odd, consistent, mismatch = [], 0, []
     for s in (nsu, nsd):
-        periods = orbit_periods(s)
-        relabelled += [[s.label, float(Om), int(p)] for Om, p, pp in
-                       zip(s.Omega, s.period, periods) if p != pp]
-        for Om, p, mx in zip(s.Omega, periods, s["max"]):
+        for Om, p, mx in zip(s.Omega, s.period, s["max"]):
             if p == 1:
                 continue
             odd.append([s.label, float(Om), int(p)])
@@ -207,9 +182,6 @@ def run(study: runner.Study) -> None:
     study.report("sweep_points_not_period1", odd,
                  "sweep points whose steady state is not period 1 [sweep, Omega, period "
                  "(0: none found)]")
-    study.report("period1_reported_longer", relabelled,
-                 "sweep points reported with a longer period whose orbit is period 1 "
-                 "(no sub-harmonic content) [sweep, Omega, reported period]")
     study.report("not_period1_where_hbm_unstable", [consistent, len(odd)],
                  "of those, how many lie where every n_max = 12 period-1 solution is unstable")
     for tag, inside in (("C", lambda Om: Om < 1.0), ("D", lambda Om: Om >= 1.0)):
@@ -223,10 +195,6 @@ def run(study: runner.Study) -> None:
 
     study.note("Case 2 parameters are inferred (Table 3 of the paper is missing): zeta 0.025, "
                "alpha 0.25, b 0.1745 rad, F_m 0.05, F_p 0.03")
-    if relabelled:
-        study.note(f"{len(relabelled)} sweep point(s) were reported by the simulation with "
-                   "period 2 but carry no sub-harmonic content (a period-1 orbit next to a "
-                   "period doubling); they are counted as period 1 here")
     study.note(f"the dB difference is measured from Omega {span[0]:g} (the computed range), "
                "not from 0")
     if study.quick:

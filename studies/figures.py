@@ -5,7 +5,8 @@ rad on the ordinate."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -94,3 +95,35 @@ def finish_axes(ax, quantity: str | None = None, xlabel: bool = True, legend: bo
     ax.grid(alpha=0.3)
     if legend and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=7)
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One HBM curve of a figure: its response, legend key, line style and colour, and the
+    periods q of the branches drawn."""
+
+    response: FrequencyResponse
+    label: str
+    style: str = "-"
+    colour: str = "k"
+    periods: tuple[int, ...] = (1,)
+    lw: float = 1.3
+
+
+def extremes_figure(curves: Sequence[Curve], sweeps: Sequence[SimulationSweep], clearance,
+                    title: str, underlay: Callable | None = None):
+    """The layout of Figs. 6, 7 and 9: (a) delta_max, (b) delta_m, (c) delta_min against Omega,
+    HBM curves as lines, simulation sweeps as symbols, +-b dash-dotted. ``underlay(ax)`` draws
+    behind the curves (shading, say). Returns (fig, axes)."""
+    fig, axes = figure(3, 1)
+    for ax, q in zip(axes, ("max", "mean", "min")):
+        if underlay is not None:
+            underlay(ax)
+        for c in curves:
+            draw_hbm(ax, c.response, q, c.label, c.style, c.colour, lw=c.lw, periods=c.periods)
+        for s in sweeps:
+            draw_sweep(ax, s, q)
+        draw_transitions(ax, clearance.b_plus, clearance.b_minus)
+        finish_axes(ax, q, xlabel=ax is axes[-1], legend=ax is axes[0])
+    axes[0].set_title(title, fontsize=10)
+    return fig, axes

@@ -290,3 +290,15 @@ def test_bad_arguments_raise():
         integrate(model, 0.6, np.zeros(2), 1.0, 1.0)
     with pytest.raises(InputError, match="watch"):
         integrate(model, 0.6, np.zeros(2), 0.0, 1.0, watch=np.ones((1, 2)))
+
+
+@pytest.mark.parametrize("Omega, period", [(1.24, 1), (1.25, 2)])
+def test_period_next_to_a_period_doubling(Omega, period):
+    """Case 2 (alpha 0.25) doubles at Omega ~ 1.2428 (multiplier -1): just below it the orbit
+    is period 1 although the integration error, amplified by 1/|1 + mu|, makes the 1-period
+    check of the polished state miss steady_tol at rtol 1e-9; just above it is period 2."""
+    from formulation.cases import case2
+
+    opts = SimulationOptions(rtol=1e-9, atol=1e-11, steady_tol=1e-8, record_samples=256)
+    r = simulate(case2(0.25), Omega, options=opts)
+    assert r.period == period
