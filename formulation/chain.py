@@ -188,6 +188,16 @@ class TorsionalChain:
             P[i, i], P[i, i + 1] = 1.0, -1.0
         return P
 
+    def relative_basis(self) -> np.ndarray:
+        """S (n x ndof) of th = 1 th_c + S r for the chain's coordinates r (identity when
+        grounded): absolute angles, velocities and accelerations follow from r by it, plus the
+        rigid-body part th_c'' = (sum of torques) / (sum of inertias)."""
+        n = len(self.inertias)
+        if self.grounded:
+            return np.eye(n)
+        A = np.vstack([self._difference(), np.asarray(self.inertias, dtype=float)[None, :]])
+        return np.linalg.solve(A, np.eye(n)[:, : n - 1])
+
     def selector(self, e: Connection) -> np.ndarray:
         """Row w with u_e = w . x in the chain's coordinates (numeric for both kinds)."""
         B = self._incidence(e)

@@ -79,16 +79,6 @@ def reduced_model(chain: TorsionalChain) -> SdofModel:
     return two.reduce()
 
 
-def mode_shapes(chain: TorsionalChain) -> np.ndarray:
-    """S (3 x 2) of formulation/chain.py: theta = 1 theta_c + S r, J' S = 0, P S = I."""
-    n = len(chain.inertias)
-    P = np.zeros((n - 1, n))
-    for i in range(n - 1):
-        P[i, i], P[i, i + 1] = 1.0, -1.0
-    A = np.vstack([P, np.asarray(chain.inertias)[None, :]])
-    return np.linalg.solve(A, np.eye(n)[:, : n - 1])
-
-
 def stage_stiffness(chain: TorsionalChain, slope: float) -> tuple[np.ndarray, np.ndarray]:
     """(M, K) of the chain's relative coordinates with the clutch frozen at ``slope`` (alpha:
     first stage, 1: second stage)."""
@@ -147,7 +137,7 @@ def hbm_theta3(chain: TorsionalChain, sol: HBMSolution, t: np.ndarray) -> dict[s
     x = sol.evaluate(t, 0, coordinates=True)
     a = sol.evaluate(t, 2, coordinates=True)
     acc = (r["ks"] * x[1] - r["Tm"]) / r["I3"]
-    alt = rigid_body_acc(chain, sol.omega, t) + mode_shapes(chain)[2] @ a
+    alt = rigid_body_acc(chain, sol.omega, t) + chain.relative_basis()[2] @ a
     return {"delta": x[0], "acc": acc, "acc_route_b": alt}
 
 
@@ -165,7 +155,7 @@ def simulated_theta3(chain: TorsionalChain, res: SimulationResult) -> dict[str, 
     span = res.period * 2.0 * math.pi / res.omega
     k = np.fft.rfftfreq(res.t.size, d=span / res.t.size) * 2.0 * math.pi
     vdot = np.fft.irfft(1j * k * np.fft.rfft(res.v, axis=1), n=res.t.size, axis=1)
-    alt = rigid_body_acc(chain, res.omega, res.t) + mode_shapes(chain)[2] @ vdot
+    alt = rigid_body_acc(chain, res.omega, res.t) + chain.relative_basis()[2] @ vdot
     return {"t": res.t - res.t0, "delta": res.x[0], "acc": acc, "acc_route_b": alt}
 
 

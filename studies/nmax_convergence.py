@@ -38,6 +38,8 @@ TITLE = "Number of harmonics: convergence of the primary and super-harmonic peak
 
 NMAX = (1, 2, 3, 4, 6, 8, 12, 16, 20, 24)
 ORDERS = (2, 3, 4)
+#: check points keep this distance from |mu| = 1 (see check_points)
+CHECK_MARGIN = 0.1
 #: the tolerances "how many harmonics are needed" is answered for
 TOLERANCES = {"1e-3 rad": lambda err, ref: err < 1e-3, "1 %": lambda err, ref: err < 0.01 * ref}
 
@@ -68,13 +70,16 @@ def smallest_nmax(nmax: Sequence[int], errors: Sequence[float], reference: float
 def check_points(model, branch, peaks: list[Peak]) -> SimulationSweep:
     """Simulated steady states at the stable reference-branch point of largest p2p within each
     peak's half-prominence width, started on the HBM orbit there (a SimulationSweep, so that
-    hbm_at_sweep applies)."""
+    hbm_at_sweep applies). Points within CHECK_MARGIN of |mu| = 1 are passed over: at a fold
+    tip the orbit exists only for n_max whose fold lies beyond that frequency, which would
+    turn a comparison of accuracy into one of fold positions."""
     Om, period, coefficients = [], [], []
     values = {k: [] for k in ("mean", "max", "min", "rms", "p2p")}
     stable, p2p = branch.stable, branch.column("p2p")
     for pk in peaks:
         lo, hi = pk.points[0], min(len(branch), pk.points[1] + 1)
-        cand = np.where(stable[lo:hi] == 1, p2p[lo:hi], -np.inf)
+        mu = np.array([np.abs(pt.multipliers).max() for pt in branch.points[lo:hi]])
+        cand = np.where((stable[lo:hi] == 1) & (mu < 1.0 - CHECK_MARGIN), p2p[lo:hi], -np.inf)
         if not np.isfinite(cand).any():
             continue
         i = lo + int(np.argmax(cand))
@@ -155,6 +160,12 @@ def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float
     for j, name in enumerate(names):
         cols[name] = [errors[n][j] for n in nmax]
     study.write_csv(f"{tag}_simulation_errors.csv", cols)
+    failed = sorted({n for n in nmax for e in errors[n] if not np.isfinite(e)})
+    if failed:
+        study.note(f"{label}: at some check points Newton from the simulated orbit found no "
+                   f"solution for n_max {failed} (NaN in the tables): near a super-harmonic "
+                   "peak's fold the truncated system's branch sits at another frequency, so "
+                   "there is no solution of that n_max near the simulated orbit there")
     for j, Om in enumerate(sims.Omega):
         if sims.period[j] != 1:
             continue

@@ -217,3 +217,14 @@ def test_clearance_potential_integrates_the_law():
     inside[[0, -1]] = False
     assert np.allclose(np.gradient(phi, d)[inside], c.force(d)[inside], atol=1e-12)
     assert c.potential(0.0) == 0.0
+
+
+def test_chain_relative_basis_reconstructs_the_chain_coordinates():
+    """P S = I (S maps r to the relative angles) and J' S = 0 (no rigid-body momentum)."""
+    from formulation.cases import clutch_rig
+
+    chain = clutch_rig()
+    S = chain.relative_basis()
+    P = np.array([[1.0, -1.0, 0.0], [0.0, 1.0, -1.0]])
+    np.testing.assert_allclose(P @ S, np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(chain.inertias) @ S, 0.0, atol=1e-15)
