@@ -238,11 +238,10 @@ def run(study: runner.Study) -> None:
         study.write_csv("fig13_simulation_checks.csv", {k: [c[k] for c in all_checks]
                                                         for k in all_checks[0]})
 
-    print(f"  {'alpha':>5} {'G':>8} {'Omega_P1':>8} {'l':>8} {'l>=P1':>6} {'found':>6} "
-          f"{'agree':>6}  PD window / sub-harmonic peak")
+    study.say(f"  {'alpha':>5} {'G':>8} {'Omega_P1':>8} {'l':>8} {'l>=P1':>6} {'found':>6} "
+              f"{'agree':>6}  PD window / sub-harmonic peak")
     for r in rows:
-        if not study.options.quiet:
-            print(f"  {r['alpha']:5.2f} {r['G']:8.4f} {r['Omega_P1']:8.4f} {r['l']:8.4f} "
+        study.say(f"  {r['alpha']:5.2f} {r['G']:8.4f} {r['Omega_P1']:8.4f} {r['l']:8.4f} "
                   f"{str(r['predicted']):>6} {str(r['found']):>6} {str(r['agree']):>6}  "
                   f"{r['pd_window_lo']:.4f}-{r['pd_window_hi']:.4f} / "
                   f"{r['subharmonic_peak_Omega']:.4f}")

@@ -58,10 +58,11 @@ class Study:
         self._clock = time.perf_counter()
         self._tty = sys.stderr.isatty()
         self._last = 0.0
-        self._print(f"{title}{' (quick version)' if self.quick else ''}")
+        self.say(f"{title}{' (quick version)' if self.quick else ''}")
 
     # -- printing ------------------------------------------------------------------------------
-    def _print(self, text: str) -> None:
+    def say(self, text: str) -> None:
+        """A line on stdout (tables, say), unless quiet."""
         if not self.options.quiet:
             print(text, flush=True)
 
@@ -77,12 +78,12 @@ class Study:
     def note(self, text: str) -> None:
         """A sentence the reader must see (inferred parameters, differences from the paper)."""
         self.notes.append(text)
-        self._print(f"  note: {text}")
+        self.say(f"  note: {text}")
 
     def report(self, key: str, value: Any, text: str | None = None) -> Any:
         """One of the numbers that matter: printed, and saved in summary.json under ``key``."""
         self.numbers[key] = _plain(value)
-        self._print(f"  {text if text is not None else key}: {_show(value)}")
+        self.say(f"  {text if text is not None else key}: {_show(value)}")
         return value
 
     def describe(self, label: str, parameters: Mapping[str, Any], inferred: bool,
@@ -93,7 +94,7 @@ class Study:
                                   "inferred": bool(inferred),
                                   **({"why_inferred": why} if inferred else {})}
         shown = ", ".join(f"{k} {_show(v)}" for k, v in parameters.items())
-        self._print(f"  parameters ({label}): {shown}"
+        self.say(f"  parameters ({label}): {shown}"
                     + (f" [INFERRED: {why}]" if inferred else " [stated in the paper]"))
 
     # -- files ---------------------------------------------------------------------------------
@@ -142,7 +143,7 @@ class Study:
                    "files": [str(f) for f in self.files]}
         path = self.path("summary.json")
         path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        self._print(f"  written to {self.out}/ ({len(self.files) + 1} files) in {elapsed:.1f} s")
+        self.say(f"  written to {self.out}/ ({len(self.files) + 1} files) in {elapsed:.1f} s")
         return summary
 
 

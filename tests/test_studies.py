@@ -141,3 +141,13 @@ def test_fig6_7_full(tmp_path):
     n = s["numbers"]
     assert n["case1_max_error_hbm12_vs_simulation"] < 1e-3
     assert n["case2_max_error_hbm12_vs_simulation"] < 1e-3
+
+
+def test_quiet_study_prints_nothing(tmp_path, capsys):
+    from studies import fig13_mean_crossover
+
+    assert cli_main(["study", "fig13", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+    assert json.loads((tmp_path / "summary.json").read_text())["study"] == \
+        fig13_mean_crossover.NAME
