@@ -50,7 +50,11 @@ class Study:
         self.options = options
         self.quick = options.quick
         self.out = Path(options.out) if options.out is not None else DEFAULT_ROOT / name
-        self.out.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot create the output folder {self.out}: {exc.strerror}") \
+                from None
         self.numbers: dict[str, Any] = {}
         self.notes: list[str] = []
         self.files: list[Path] = []

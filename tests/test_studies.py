@@ -151,3 +151,11 @@ def test_quiet_study_prints_nothing(tmp_path, capsys):
     assert captured.out == "" and captured.err == ""
     assert json.loads((tmp_path / "summary.json").read_text())["study"] == \
         fig13_mean_crossover.NAME
+
+
+def test_unwritable_output_folder_is_one_line_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert cli_main(["study", "fig8", "--quick", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create the output folder" in err and "Traceback" not in err
