@@ -30,7 +30,7 @@ from formulation import cases
 from clearance_hbm.branch import FOLD
 
 from . import figures, runner
-from .fig8_linear_nonlinear import special_omegas
+from .curves import special_omegas
 from .sweeps import hbm_curve, up_and_down
 
 NAME = "timing"

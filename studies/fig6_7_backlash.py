@@ -20,24 +20,13 @@ import numpy as np
 from formulation import cases
 
 from . import figures, runner
+from .curves import extreme
 from .sweeps import (concat, curve_gap, hbm_at_sweep, hbm_curve, response_columns,
                      up_and_down)
 
 NAME = "fig6-7"
 TITLE = "Figs. 6 and 7: backlash (alpha = 0), Cases 1 and 2, HBM n_max 12 and 1 vs NSU/NSD"
 QUANTITIES = ("max", "mean", "min")
-
-
-def peak(response, quantity: str = "max") -> tuple[float, float]:
-    """(Omega, value) of the largest ``quantity`` over all period-1 points of a response."""
-    best = (np.nan, -np.inf)
-    for b in response.branches:
-        if b.q == 1 and len(b):
-            y = b.column(quantity)
-            i = int(np.argmax(y))
-            if y[i] > best[1]:
-                best = (float(b.omega[i] / response.reference_frequency), float(y[i]))
-    return best
 
 
 def one_case(study: runner.Study, label: str, model, Omega: tuple[float, float],
@@ -61,7 +50,7 @@ def one_case(study: runner.Study, label: str, model, Omega: tuple[float, float],
 
     found: dict[str, float] = {}
     for H in (12, 1):
-        Om, value = peak(curves[H])
+        Om, value = extreme(curves[H], "max")
         found[f"peak_Omega_{H}"], found[f"peak_{H}"] = Om, value
         study.report(f"{tag}_peak_Omega_nmax{H}", Om, f"{label}: HBM n_max = {H} peak of "
                      f"delta_max at Omega")
@@ -69,8 +58,8 @@ def one_case(study: runner.Study, label: str, model, Omega: tuple[float, float],
     found["peak_change"] = study.report(
         f"{tag}_peak_nmax1_vs_nmax12", found["peak_1"] / found["peak_12"] - 1.0,
         f"{label}: relative difference of the peak delta_max, n_max = 1 against 12")
-    _, lo12 = peak_min(curves[12])
-    _, lo1 = peak_min(curves[1])
+    _, lo12 = extreme(curves[12], "min", lowest=True)
+    _, lo1 = extreme(curves[1], "min", lowest=True)
     study.report(f"{tag}_lowest_min_nmax12", lo12, f"{label}: lowest delta_min, n_max = 12")
     study.report(f"{tag}_lowest_min_nmax1", lo1, f"{label}: lowest delta_min, n_max = 1")
     b = model.clearance.b_minus
@@ -100,17 +89,6 @@ def one_case(study: runner.Study, label: str, model, Omega: tuple[float, float],
     study.report(f"{tag}_sweeps_periodic", [int(s.periodic.sum()) for s in (nsu, nsd)],
                  f"{label}: periodic steady states found by {' / '.join(jumps)}")
     return found
-
-
-def peak_min(response) -> tuple[float, float]:
-    best = (np.nan, np.inf)
-    for b in response.branches:
-        if b.q == 1 and len(b):
-            y = b.column("min")
-            i = int(np.argmin(y))
-            if y[i] < best[1]:
-                best = (float(b.omega[i] / response.reference_frequency), float(y[i]))
-    return best
 
 
 def run(study: runner.Study) -> None:

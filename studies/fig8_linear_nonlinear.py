@@ -29,6 +29,7 @@ from formulation.models import SdofModel
 from simulation.timedomain import simulate
 
 from . import figures, runner
+from .curves import branch_spans, largest_stable, special_omegas
 from .sweeps import SWEEP_SIMULATION, concat, hbm_curve, response_columns
 
 NAME = "fig8"
@@ -52,47 +53,6 @@ def linear_rms(model: SdofModel, Omega: np.ndarray) -> np.ndarray:
 def linear_model(model: SdofModel) -> SdofModel:
     """The same model with alpha = 1: the clearance disappears (f_s(delta) = delta)."""
     return model.with_parameters(alpha=1.0)
-
-
-def special_omegas(response: FrequencyResponse, kind: str, q: int | None = None) -> list[float]:
-    """Omega of every special point of ``kind`` (on branches of period q if given), in the order
-    the continuation met them."""
-    w_r = response.reference_frequency
-    return [float(s.omega / w_r) for b in response.branches if q is None or b.q == q
-            for s in b.special if s.kind == kind]
-
-
-def branch_spans(response: FrequencyResponse, q: int) -> list[dict]:
-    """Omega range of every branch of period q, and whether it returned to its parent."""
-    w_r = response.reference_frequency
-    return [{"from": float(b.omega.min() / w_r), "to": float(b.omega.max() / w_r),
-             "rejoins_parent": b.rejoin is not None}
-            for b in response.branches if b.q == q and len(b)]
-
-
-def max_multiplier(branch: Branch) -> np.ndarray:
-    """Largest |Floquet multiplier| per point (NaN where stability was not computed)."""
-    return np.array([np.nan if p.multipliers is None else float(np.max(np.abs(p.multipliers)))
-                     for p in branch.points])
-
-
-def largest_stable(response: FrequencyResponse, q: int, window: tuple[float, float],
-                   quantity: str = "rms", margin: float = 1.0) -> tuple[Branch, int] | None:
-    """(branch, index) of the stable point of period q with the largest ``quantity`` in the Omega
-    window, among those whose multipliers are all inside |mu| < margin."""
-    best, where = -np.inf, None
-    for b in response.branches:
-        if b.q != q or not len(b):
-            continue
-        Om = b.omega / response.reference_frequency
-        ok = (b.stable == 1) & (Om >= window[0]) & (Om <= window[1]) & (max_multiplier(b) < margin)
-        if not np.any(ok):
-            continue
-        y = np.where(ok, b.column(quantity), -np.inf)
-        i = int(np.argmax(y))
-        if y[i] > best:
-            best, where = y[i], (b, i)
-    return where
 
 
 def simulate_from_hbm(model, branch: Branch, i: int) -> dict:

@@ -26,8 +26,8 @@ from clearance_hbm.branch import PERIOD_DOUBLING, FrequencyResponse
 from formulation import cases
 
 from . import figures, runner
-from .fig6_7_backlash import QUANTITIES, peak, peak_min
-from .fig8_linear_nonlinear import branch_spans, special_omegas
+from .curves import branch_spans, extreme, special_omegas
+from .fig6_7_backlash import QUANTITIES
 from .sweeps import (SimulationSweep, concat, hbm_at_sweep, hbm_curve, response_columns,
                      up_and_down)
 
@@ -135,10 +135,10 @@ def run(study: runner.Study) -> None:
 
     # -- n_max = 1 against n_max = 12 -------------------------------------------------------------
     for H in (12, 1):
-        Om, value = peak(curves[H])
+        Om, value = extreme(curves[H], "max")
         study.report(f"peak_Omega_nmax{H}", Om, f"HBM n_max = {H}: peak of delta_max at Omega")
         study.report(f"peak_max_nmax{H}", value, f"HBM n_max = {H}: peak delta_max (rad)")
-        study.report(f"lowest_min_nmax{H}", peak_min(curves[H])[1],
+        study.report(f"lowest_min_nmax{H}", extreme(curves[H], "min", lowest=True)[1],
                      f"HBM n_max = {H}: lowest delta_min (rad)")
     for quantity, name in (("rms", "rms"), ("p2p", "dynamic amplitude")):
         Om, db = db_difference(curves[12], curves[1], quantity)

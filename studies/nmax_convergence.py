@@ -28,6 +28,7 @@ import numpy as np
 from formulation import cases
 
 from . import figures, runner
+from .curves import extreme
 from .fig14_15_crossover_h import Peak, peaks_of, strongest
 from .sweeps import SimulationSweep, hbm_at_sweep, hbm_curve, response_columns, concat
 from .sweeps import SWEEP_SIMULATION, COEFFICIENT_HARMONICS
@@ -42,18 +43,6 @@ ORDERS = (2, 3, 4)
 CHECK_MARGIN = 0.1
 #: the tolerances "how many harmonics are needed" is answered for
 TOLERANCES = {"1e-3 rad": lambda err, ref: err < 1e-3, "1 %": lambda err, ref: err < 0.01 * ref}
-
-
-def primary_peak(response) -> tuple[float, float]:
-    """(Omega, value) of the largest delta_max over the period-1 points."""
-    best = (math.nan, -math.inf)
-    for b in response.branches:
-        if b.q == 1 and len(b):
-            y = b.column("max")
-            i = int(np.argmax(y))
-            if y[i] > best[1]:
-                best = (float(b.omega[i] / response.reference_frequency), float(y[i]))
-    return best
 
 
 def smallest_nmax(nmax: Sequence[int], errors: Sequence[float], reference: float,
@@ -110,10 +99,10 @@ def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float
                               "primary_diff": []}
     for k in ORDERS:
         table |= {f"peak{k}_Omega": [], f"peak{k}_p2p": [], f"peak{k}_diff": []}
-    ref_primary = primary_peak(curves[ref_n])
+    ref_primary = extreme(curves[ref_n], "max")
     ref_peaks = {k: strongest(peaks[ref_n], k) for k in ORDERS}
     for n in nmax:
-        Om, value = primary_peak(curves[n])
+        Om, value = extreme(curves[n], "max")
         table["primary_Omega"].append(Om)
         table["primary_max"].append(value)
         table["primary_diff"].append(abs(value - ref_primary[1]))

@@ -159,3 +159,17 @@ def test_unwritable_output_folder_is_one_line_error(tmp_path, capsys):
     assert cli_main(["study", "fig8", "--quick", "--out", str(blocker / "sub")]) == 2
     err = capsys.readouterr().err
     assert "cannot create the output folder" in err and "Traceback" not in err
+
+
+def test_extreme_of_the_linear_curve_is_its_resonance_peak():
+    from studies.curves import extreme
+
+    zeta, Fm, Fp = 0.05, 0.1, 0.02
+    model = SdofModel.normalised(zeta=zeta, alpha=1.0, b=0.1, Fm=Fm, Fp=Fp)
+    curve = hbm_curve(model, 0.5, 1.5, harmonics=2, stability=False, switching=False)
+    Om, top = extreme(curve, "max")
+    _, bottom = extreme(curve, "min", lowest=True)
+    peak = Fp / (2 * zeta * math.sqrt(1 - zeta ** 2))
+    assert abs(Om - math.sqrt(1 - 2 * zeta ** 2)) < 0.02
+    assert abs(top - (Fm + peak)) < 1e-3 * peak and abs(bottom - (Fm - peak)) < 1e-3 * peak
+    assert extreme(curve, "max", q=2) == (pytest.approx(math.nan, nan_ok=True), -math.inf)
