@@ -4,6 +4,7 @@ branch ranges and stability margins (in Omega = omega / w_r)."""
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -64,3 +65,30 @@ def largest_stable(response: FrequencyResponse, q: int, window: tuple[float, flo
         if y[i] > best:
             best, where = y[i], (b, i)
     return where
+
+
+def values_at(response: FrequencyResponse, Omega: float, quantity: str,
+              periods: Sequence[int] | None = (1,)) -> list[tuple[float, int]]:
+    """Every solution of ``response`` at Omega on branches of period q in ``periods`` (all if
+    None): (``quantity`` interpolated linearly on each segment that spans Omega, stability flag
+    of the nearer of its two points)."""
+    out = []
+    w_r = response.reference_frequency
+    for b in response.branches:
+        if len(b) < 2 or (periods is not None and b.q not in periods):
+            continue
+        x, y, st = b.omega / w_r, b.column(quantity), b.stable
+        lo, hi = np.minimum(x[:-1], x[1:]), np.maximum(x[:-1], x[1:])
+        for i in np.flatnonzero((lo <= Omega) & (Omega <= hi)):
+            t = 0.0 if x[i + 1] == x[i] else (Omega - x[i]) / (x[i + 1] - x[i])
+            out.append((float(y[i] + t * (y[i + 1] - y[i])), int(st[i] if t < 0.5 else st[i + 1])))
+    return out
+
+
+def curve_gap(response: FrequencyResponse, Omega: float, value: float, quantity: str = "max",
+              periods: Sequence[int] | None = None) -> float:
+    """Distance in ``quantity`` from (Omega, value) to the nearest branch of ``response`` at that
+    Omega (inf if no branch spans it): shows whether a simulated point lies on a drawn curve,
+    i.e. whether the continuation missed a branch that simulation found."""
+    return min((abs(v - value) for v, _ in values_at(response, Omega, quantity, periods)),
+               default=math.inf)

@@ -20,9 +20,8 @@ import numpy as np
 from formulation import cases
 
 from . import figures, runner
-from .curves import extreme
-from .sweeps import (concat, curve_gap, hbm_at_sweep, hbm_curve, response_columns,
-                     up_and_down)
+from .curves import curve_gap, extreme
+from .sweeps import concat, hbm_at_sweep, hbm_curve, response_columns, up_and_down
 
 NAME = "fig6-7"
 TITLE = "Figs. 6 and 7: backlash (alpha = 0), Cases 1 and 2, HBM n_max 12 and 1 vs NSU/NSD"

@@ -26,7 +26,7 @@ from clearance_hbm.branch import PERIOD_DOUBLING, FrequencyResponse
 from formulation import cases
 
 from . import figures, runner
-from .curves import branch_spans, extreme, special_omegas
+from .curves import branch_spans, extreme, special_omegas, values_at
 from .fig6_7_backlash import QUANTITIES
 from .sweeps import (SimulationSweep, concat, hbm_at_sweep, hbm_curve, response_columns,
                      up_and_down)
@@ -57,25 +57,6 @@ def db_difference(curve12: FrequencyResponse, curve1: FrequencyResponse, quantit
         Om += list(x[sel])
         db += list(20.0 * np.log10(b.column(quantity)[sel] / np.interp(x[sel], x1, y1)))
     return np.array(Om), np.array(db)
-
-
-def period1_at(response: FrequencyResponse, Omega: float, quantity: str
-               ) -> list[tuple[float, int]]:
-    """Every period-1 solution of ``response`` at Omega: (value interpolated between the two
-    branch points around it, stability of the nearer point)."""
-    out = []
-    w_r = response.reference_frequency
-    for b in response.branches:
-        if b.q != 1 or len(b) < 2:
-            continue
-        x, y, st = b.omega / w_r, b.column(quantity), b.stable
-        for i in range(len(b) - 1):
-            lo, hi = sorted((x[i], x[i + 1]))
-            if lo <= Omega <= hi and hi > lo:
-                t = (Omega - x[i]) / (x[i + 1] - x[i])
-                out.append((float(y[i] + t * (y[i + 1] - y[i])), int(st[i] if t < 0.5
-                                                                    else st[i + 1])))
-    return out
 
 
 def doubling_intervals(response: FrequencyResponse, end: float) -> list[tuple[float, float]]:
@@ -175,7 +156,7 @@ def run(study: runner.Study) -> None:
             if p == 1:
                 continue
             odd.append([s.label, float(Om), int(p)])
-            here = period1_at(curves[12], float(Om), "max")
+            here = values_at(curves[12], float(Om), "max")
             consistent += bool(here) and all(flag == 0 for _, flag in here)
             if here:
                 mismatch.append((float(Om), min(abs(mx - v) for v, _ in here)))

@@ -190,21 +190,3 @@ def hbm_at_sweep(model: Model, sweep: SimulationSweep, harmonics: int = 12
         out["q"][i] = q
     return out
 
-
-def curve_gap(response: FrequencyResponse, Omega: float, value: float, quantity: str = "max",
-              periods: Sequence[int] | None = None) -> float:
-    """Distance in ``quantity`` from (Omega, value) to the nearest branch of ``response`` at
-    that Omega (linear interpolation on every segment that spans Omega; inf if none does): shows
-    whether a simulated point lies on a drawn curve, i.e. whether the continuation missed a
-    branch that simulation found."""
-    gap = math.inf
-    w_r = response.reference_frequency
-    for b in response.branches:
-        if len(b) < 2 or (periods is not None and b.q not in periods):
-            continue
-        x, y = b.omega / w_r, b.column(quantity)
-        lo, hi = np.minimum(x[:-1], x[1:]), np.maximum(x[:-1], x[1:])
-        for i in np.flatnonzero((lo <= Omega) & (Omega <= hi)):
-            t = 0.0 if x[i + 1] == x[i] else (Omega - x[i]) / (x[i + 1] - x[i])
-            gap = min(gap, abs(y[i] + t * (y[i + 1] - y[i]) - value))
-    return gap

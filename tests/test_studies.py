@@ -14,8 +14,8 @@ from clearance_hbm.cli import main as cli_main
 from formulation import cases
 from formulation.models import SdofModel
 from studies import fig6_7_backlash, runner
-from studies.sweeps import (concat, curve_gap, hbm_at_sweep, hbm_curve, samples_for,
-                            simulation_sweep)
+from studies.curves import curve_gap
+from studies.sweeps import concat, hbm_at_sweep, hbm_curve, samples_for, simulation_sweep
 
 
 def quick(module, tmp_path):
