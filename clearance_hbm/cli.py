@@ -415,7 +415,7 @@ def run_study_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     import studies
-    from studies.runner import DEFAULT_ROOT, StudyOptions, run_study
+    from studies.runner import DEFAULT_ROOT, run_module
 
     if args.name == "list":
         for name in studies.STUDIES:
@@ -428,8 +428,7 @@ def run_study_command(args: argparse.Namespace) -> int:
             out = None
         else:
             out = Path(args.out) / module.NAME if args.name == "all" else Path(args.out)
-        run_study(module.run, module.NAME, module.TITLE,
-                  StudyOptions(args.quick, out, args.quiet))
+        run_module(module, args.quick, out, args.quiet)
     if args.name == "all" and not args.quiet:
         print(f"all {len(modules)} studies written under {args.out or DEFAULT_ROOT}/")
     return 0

@@ -211,6 +211,13 @@ def run_study(run: Callable[[Study], None], name: str, title: str,
     return study.finish()
 
 
+def run_module(module, quick: bool = False, out: Path | None = None,
+               quiet: bool = True) -> dict[str, Any]:
+    """Run the study of a studies module (its ``run``, ``NAME`` and ``TITLE``): the call the
+    command line and the tests share."""
+    return run_study(module.run, module.NAME, module.TITLE, StudyOptions(quick, out, quiet))
+
+
 def main(run: Callable[[Study], None], name: str, title: str,
          argv: Sequence[str] | None = None) -> int:
     """Command-line entry of one study: exit 0 done, 2 bad input, 3 internal error."""

@@ -19,8 +19,7 @@ from studies.sweeps import concat, hbm_at_sweep, hbm_curve, samples_for, simulat
 
 
 def quick(module, tmp_path):
-    return runner.run_study(module.run, module.NAME, module.TITLE,
-                            runner.StudyOptions(quick=True, out=tmp_path, quiet=True))
+    return runner.run_module(module, quick=True, out=tmp_path)
 
 
 # -- registry and command line ---------------------------------------------------------------
@@ -136,8 +135,7 @@ def test_fig6_7_quick(tmp_path):
 
 @pytest.mark.slow
 def test_fig6_7_full(tmp_path):
-    s = runner.run_study(fig6_7_backlash.run, fig6_7_backlash.NAME, fig6_7_backlash.TITLE,
-                         runner.StudyOptions(out=tmp_path, quiet=True))
+    s = runner.run_module(fig6_7_backlash, out=tmp_path)
     n = s["numbers"]
     assert n["case1_max_error_hbm12_vs_simulation"] < 1e-3
     assert n["case2_max_error_hbm12_vs_simulation"] < 1e-3

@@ -8,8 +8,7 @@ from studies import runner
 
 
 def _run(tmp_path, quick):
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    return runner.run_module(study, quick=quick, out=tmp_path)
 
 
 def _consistent(n):

@@ -8,8 +8,7 @@ from studies import runner
 
 
 def _run(tmp_path, quick=True):
-    return runner.run_study(study_module.run, study_module.NAME, study_module.TITLE,
-                            runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    return runner.run_module(study_module, quick=quick, out=tmp_path)
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,7 @@ from studies import runner
 
 
 def _run(tmp_path, quick: bool) -> dict:
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    return runner.run_module(study, quick=quick, out=tmp_path)
 
 
 def _check(n: dict, sim_tol: float) -> None:

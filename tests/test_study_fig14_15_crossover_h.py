@@ -28,8 +28,7 @@ def test_h_formula_against_exact_cases() -> None:
 @pytest.fixture(scope="module")
 def summary(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("fig14_15")
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=True, out=out, quiet=True))
+    return runner.run_module(study, quick=True, out=out)
 
 
 def test_hbm1_crossover_matches_the_one_regime_formula(summary: dict) -> None:
@@ -60,8 +59,7 @@ def test_superharmonic_peak_against_simulation(summary: dict) -> None:
 
 @pytest.mark.slow
 def test_full_table4(tmp_path) -> None:
-    s = runner.run_study(study.run, study.NAME, study.TITLE,
-                         runner.StudyOptions(quick=False, out=tmp_path, quiet=True))
+    s = runner.run_module(study, quick=False, out=tmp_path)
     n = s["numbers"]
     assert n["row0.21_peak4"] is not None and n["row0.23_peak4"] is None
     assert n["table4_paper_agrees"] == "12/12"

@@ -13,8 +13,7 @@ I1, I2, I3 = 3.43e-3, 1.37e-4, 2.0e-3
 
 
 def _run(tmp_path, quick: bool) -> dict:
-    summary = runner.run_study(study_module.run, study_module.NAME, study_module.TITLE,
-                               runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    summary = runner.run_module(study_module, quick=quick, out=tmp_path)
     return summary["numbers"]
 
 

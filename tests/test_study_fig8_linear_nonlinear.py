@@ -12,8 +12,7 @@ from studies import runner
 
 
 def _run(tmp_path, quick):
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    return runner.run_module(study, quick=quick, out=tmp_path)
 
 
 def test_linear_rms_closed_form_at_resonance_and_statics():

@@ -11,8 +11,7 @@ from studies.sweeps import hbm_curve
 
 
 def _run(tmp_path, quick):
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=quick, out=tmp_path, quiet=True))
+    return runner.run_module(study, quick=quick, out=tmp_path)
 
 
 def test_db_difference_of_identical_curves_is_zero():

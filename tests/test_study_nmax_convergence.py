@@ -17,8 +17,7 @@ def test_smallest_nmax_needs_every_larger_one_to_pass() -> None:
 @pytest.fixture(scope="module")
 def summary(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("nmax")
-    return runner.run_study(study.run, study.NAME, study.TITLE,
-                            runner.StudyOptions(quick=True, out=out, quiet=True))
+    return runner.run_module(study, quick=True, out=out)
 
 
 def test_superharmonic_peak_needs_a_second_harmonic(summary: dict) -> None:
@@ -39,8 +38,7 @@ def test_error_against_simulation_falls_with_nmax(summary: dict) -> None:
 
 @pytest.mark.slow
 def test_full_convergence(tmp_path) -> None:
-    s = runner.run_study(study.run, study.NAME, study.TITLE,
-                         runner.StudyOptions(quick=False, out=tmp_path, quiet=True))
+    s = runner.run_module(study, quick=False, out=tmp_path)
     n = s["numbers"]
     for tag in ("case2", "fig14"):
         need = n[f"{tag}_primary_nmax_needed_1e-3rad"]
