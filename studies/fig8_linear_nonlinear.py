@@ -79,6 +79,18 @@ def local_peaks(Omega: np.ndarray, y: np.ndarray, window: tuple[float, float],
     return [(float(Omega[i]), float(y[i])) for i in idx if window[0] <= Omega[i] <= window[1]]
 
 
+def report_peak(study: runner.Study, name: str, where: tuple[Branch, int] | None, q: int,
+                w_r: float) -> None:
+    """Report Omega and delta_rms of the peak found by largest_stable (nothing if none)."""
+    if where is None:
+        return
+    b, i = where
+    label = name.replace("subharmonic", "sub-harmonic")
+    study.report(f"{name}_peak_Omega", float(b.omega[i] / w_r),
+                 f"{label} peak (largest stable rms, period {q}) at Omega")
+    study.report(f"{name}_peak_rms", float(b.column("rms")[i]), f"{label} peak delta_rms (rad)")
+
+
 def draw_rms(ax, response: FrequencyResponse, model: SdofModel, span: tuple[float, float]) -> None:
     w_r = response.reference_frequency
     colours = {1: "k", 2: "tab:red"}
@@ -138,13 +150,7 @@ def run(study: runner.Study) -> None:
     main = response.branches[0]
     Om, rms, stable = main.omega / w_r, main.column("rms"), main.stable
     if not study.quick:
-        fund = largest_stable(response, 1, (0.5, 1.2))
-        if fund is not None:
-            b, i = fund
-            study.report("fundamental_peak_Omega", float(b.omega[i] / w_r),
-                         "fundamental peak (largest stable rms, period 1) at Omega")
-            study.report("fundamental_peak_rms", float(b.column("rms")[i]),
-                         "fundamental peak delta_rms (rad)")
+        report_peak(study, "fundamental", largest_stable(response, 1, (0.5, 1.2)), 1, w_r)
         regimes = np.array([main.solution(i).regime().regime for i in range(len(main))])
         double = Om[regimes == "double_sided"]
         study.report("double_sided_Omega_range",
@@ -167,13 +173,7 @@ def run(study: runner.Study) -> None:
         study.report("share_nonlinear_above_linear_from_0.9",
                      float(np.mean(rms[above] > lin[above])),
                      "share of stable period-1 points from Omega 0.9 where nonlinear rms > linear")
-    sub = largest_stable(response, 2, (1.2, span[1]))
-    if sub is not None:
-        b, i = sub
-        study.report("subharmonic_peak_Omega", float(b.omega[i] / w_r),
-                     "sub-harmonic peak (largest stable rms, period 2) at Omega")
-        study.report("subharmonic_peak_rms", float(b.column("rms")[i]),
-                     "sub-harmonic peak delta_rms (rad)")
+    report_peak(study, "subharmonic", largest_stable(response, 2, (1.2, span[1])), 2, w_r)
 
     # -- independent checks: time simulation ------------------------------------------------------
     windows = [(2, (1.2, span[1]))]
