@@ -38,6 +38,7 @@ class BranchPoint:
     stable: bool | None = None
     iterations: int = 0
     residual: float = 0.0
+    parameter: float | None = None  # the continued model parameter of a parameter curve
 
 
 @dataclass
@@ -52,6 +53,12 @@ class SpecialPoint:
     coefficients: np.ndarray
     multipliers: np.ndarray | None = None
     detail: str = ""
+    parameter: float | None = None  # the continued model parameter of a parameter curve
+
+    @property
+    def value(self) -> float:
+        """Where it is on its curve: the parameter of a parameter curve, else omega."""
+        return float(self.omega if self.parameter is None else self.parameter)
 
     def as_dict(self, reference_frequency: float = 1.0) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -60,6 +67,8 @@ class SpecialPoint:
             "index": int(self.index), "detail": self.detail,
             "coefficients": np.asarray(self.coefficients, dtype=float).tolist(),
         }
+        if self.parameter is not None:
+            out["parameter"] = float(self.parameter)
         if self.multipliers is not None:
             out["multipliers"] = [[float(m.real), float(m.imag)] for m in self.multipliers]
         return out
@@ -84,6 +93,7 @@ class Branch:
     evaluations: int = 0
     rejoin: tuple[float, float] | None = None  # w interval where a switched branch came back
     unconfirmed: int = 0  # test-function sign changes without a critical multiplier
+    vary: str = "omega"  # the continued quantity: omega, or a model parameter's name
 
     @property
     def q(self) -> int:
@@ -92,14 +102,28 @@ class Branch:
     def __len__(self) -> int:
         return len(self.points)
 
+    def model_at(self, parameter: float | None) -> Model:
+        """The model at a point (the base model unless the branch is a parameter curve)."""
+        if parameter is None:
+            return self.model
+        from .problem import ParameterLens
+
+        return ParameterLens.of(self.model, self.vary).model_at(self.model, parameter)
+
     def solution(self, i: int) -> HBMSolution:
         pt = self.points[i]
-        return HBMSolution(self.model, self.settings, pt.omega, pt.coefficients, True,
-                           pt.iterations, pt.residual, "continuation")
+        return HBMSolution(self.model_at(pt.parameter), self.settings, pt.omega,
+                           pt.coefficients, True, pt.iterations, pt.residual, "continuation")
 
     @property
     def omega(self) -> np.ndarray:
         return np.array([p.omega for p in self.points])
+
+    @property
+    def values(self) -> np.ndarray:
+        """The continued quantity at every point: omega, or the parameter of a parameter
+        curve."""
+        return np.array([p.omega if p.parameter is None else p.parameter for p in self.points])
 
     @property
     def stable(self) -> np.ndarray:
@@ -136,6 +160,7 @@ class FrequencyResponse:
     branches: list[Branch] = field(default_factory=list)
     options: dict[str, Any] = field(default_factory=dict)
     message: str = ""
+    vary: str = "omega"  # omega for a frequency response, else the parameter continued
 
     @property
     def reference_frequency(self) -> float:

@@ -1,5 +1,6 @@
 """Command line: ``clearance-hbm frf`` (frequency-response curves with stability and
-sub-harmonic branches), ``validate`` (re-check a saved curve by shooting), ``point`` (harmonic
+sub-harmonic branches), ``curve`` (the same in any model parameter at a fixed frequency),
+``validate`` (re-check a saved curve by shooting), ``point`` (harmonic
 balance at one frequency) and ``simulate`` (time integration at one frequency).
 
 Bad input gets one line naming the parameter and its range, exit status 2; a solve that does not
@@ -87,6 +88,28 @@ def _frequency_options(p: argparse.ArgumentParser) -> None:
                    "period to this image file")
 
 
+def _curve_options(p: argparse.ArgumentParser) -> None:
+    """The options of every continued curve (frf, curve)."""
+    p.add_argument("--harmonics", type=_integer, default=12, help="H (n_max), default 12")
+    p.add_argument("--samples", type=_integer, default=256, help="AFT samples N, default 256")
+    p.add_argument("--subharmonic", type=_integer, default=1,
+                   help="q: follow the branch of period q 2pi/w (it must exist at the start)")
+    p.add_argument("--no-branch-switching", "--no-branch-switch", action="store_true",
+                   dest="no_branch_switching",
+                   help="do not switch onto period-doubled branches at period doublings")
+    p.add_argument("--no-stability", action="store_true",
+                   help="skip Hill's method (and the period doublings it finds)")
+    p.add_argument("--max-period", type=_integer, default=4,
+                   help="largest period (in excitation periods) reached by switching")
+    p.add_argument("--max-step", type=_finite, default=None,
+                   help="largest continuation step (scaled arc length, default 0.1)")
+    p.add_argument("--out", default="out", metavar="DIR",
+                   help="output directory for branches.csv, response.json and the plots "
+                        "(default ./out)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="summary as JSON on stdout")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="clearance-hbm", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -99,24 +122,22 @@ def build_parser() -> argparse.ArgumentParser:
     frf.add_argument("--omega-end", type=_finite, default=None,
                      help=f"end frequency (default {FRF_RANGE[1]}; below the start sweeps down)")
     frf.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
-    frf.add_argument("--harmonics", type=_integer, default=12, help="H (n_max), default 12")
-    frf.add_argument("--samples", type=_integer, default=256, help="AFT samples N, default 256")
-    frf.add_argument("--subharmonic", type=_integer, default=1,
-                     help="q: follow the branch of period q 2pi/w (it must exist at the start)")
-    frf.add_argument("--no-branch-switching", "--no-branch-switch", action="store_true",
-                     dest="no_branch_switching",
-                     help="do not switch onto period-doubled branches at period doublings")
-    frf.add_argument("--no-stability", action="store_true",
-                     help="skip Hill's method (and the period doublings it finds)")
-    frf.add_argument("--max-period", type=_integer, default=4,
-                     help="largest period (in excitation periods) reached by switching")
-    frf.add_argument("--max-step", type=_finite, default=None,
-                     help="largest continuation step (scaled arc length, default 0.1)")
-    frf.add_argument("--out", default="out", metavar="DIR",
-                     help="output directory for branches.csv, response.json and the plots "
-                          "(default ./out)")
-    frf.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    frf.add_argument("--json", action="store_true", help="summary as JSON on stdout")
+    _curve_options(frf)
+    curve = sub.add_parser("curve", help="periodic responses at a fixed frequency as one model "
+                           "parameter varies (alpha, b, zeta, Fm, Fp, a chain's clutch.K, ...), "
+                           "with stability, bifurcations and period-doubled branches")
+    _model_options(curve)
+    curve.add_argument("--vary", required=True, metavar="NAME",
+                       help="the parameter continued (omega gives the frequency response)")
+    curve.add_argument("--from", dest="start", type=_finite, required=True, metavar="A",
+                       help="start value of the parameter (the curve starts from a solve there)")
+    curve.add_argument("--to", dest="end", type=_finite, required=True, metavar="B",
+                       help="end value of the parameter")
+    curve.add_argument("--omega", type=_finite, default=None,
+                       help=f"the fixed excitation frequency (default {DEFAULT_OMEGA})")
+    curve.add_argument("--omega-unit", choices=("dimensionless", "rad/s"),
+                       default="dimensionless")
+    _curve_options(curve)
     val = sub.add_parser("validate", help="re-check a saved frf result by shooting: HBM vs "
                          "time-domain max/min/mean and Hill vs monodromy stability")
     val.add_argument("result_dir", help="directory written by clearance-hbm frf --out")
@@ -246,8 +267,7 @@ def _plot(path: str, t, series: dict, model, title: str) -> None:
 
 
 def run_point(args: argparse.Namespace) -> int:
-    from clearance_hbm.point import PointOptions, solve_point
-    from continuation.arclength import ArclengthOptions
+    from clearance_hbm.point import HOMOTOPY, PointOptions, solve_point
     from continuation.newton import NewtonOptions
 
     model = model_from_args(args)
@@ -258,7 +278,7 @@ def run_point(args: argparse.Namespace) -> int:
         sol = solve_point(model, omega_rad, settings, PointOptions(
             NewtonOptions(method=args.method, max_iter=args.max_iter,
                           fallback=not args.no_fallback),
-            homotopy=None if args.no_fallback else ArclengthOptions(),
+            homotopy=None if args.no_fallback else HOMOTOPY,
             simulation_guess=not args.no_fallback))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
@@ -325,11 +345,98 @@ def run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_frf(args: argparse.Namespace) -> int:
-    from clearance_hbm.frf import FRFOptions, Progress, frequency_response
+def _frf_options(args: argparse.Namespace):
+    from clearance_hbm.frf import FRFOptions
+    from continuation.problem import ContinuationOptions
+
+    cont = ContinuationOptions() if args.max_step is None else ContinuationOptions(
+        max_step=check_positive("max-step", args.max_step),
+        step=min(ContinuationOptions().step, args.max_step))
+    return FRFOptions(continuation=cont, stability=not args.no_stability,
+                      branch_switching=not args.no_branch_switching, max_period=args.max_period)
+
+
+def _progress_printer(args: argparse.Namespace, command: str):
+    from clearance_hbm.frf import Progress
+
+    tty = sys.stderr.isatty()
+    show = not args.quiet
+    last = [0.0]
+
+    def progress(p: Progress) -> None:
+        now = time.monotonic()
+        if show and (p.done or now - last[0] > (0.2 if tty else 2.0)):
+            last[0] = now
+            where = f"Omega {p.Omega:.5f}" if p.vary == "omega" else f"{p.vary} {p.value:.6g}"
+            text = (f"{command}: branch {p.branch} (period {p.q}) at {where}, "
+                    f"{p.points} points on it, {p.total_points} in all, {p.special} special "
+                    f"point(s), {p.elapsed:.1f} s")
+            print(f"\r{text:<100}" if tty else text, end="" if tty and not p.done else "\n",
+                  file=sys.stderr, flush=True)
+    return progress
+
+
+def _computed(compute):
+    """Run a computation, turning its warnings into one line each on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = compute()
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    return result
+
+
+def _report_curve(args: argparse.Namespace, response) -> int:
+    """Write a curve's files and print (or --json) its summary; frf and curve alike."""
     from clearance_hbm.plots import plot_frequency_response
     from clearance_hbm.results_io import save_response
-    from continuation.pseudo_arclength import ContinuationOptions
+
+    files = save_response(response, args.out)
+    files.append(plot_frequency_response(response, os.path.join(args.out, "frf.png")))
+    if response.options.get("stability"):
+        files.append(plot_frequency_response(response, os.path.join(args.out, "frf_rms.png"),
+                                             quantity="rms"))
+    w_r = response.reference_frequency
+    curve = response.vary != "omega"
+
+    def span(b):
+        if not len(b):
+            return None
+        v = b.values if curve else b.omega / w_r
+        return [float(v.min()), float(v.max())]
+
+    key = f"{response.vary}_range" if curve else "Omega_range"
+    summary = {
+        "message": response.message,
+        "branches": [{"index": b.index, "q": b.q, "parent": b.parent, "points": len(b),
+                      key: span(b), "message": b.message} for b in response.branches],
+        "special_points": [{"kind": sp.kind, "Omega": sp.omega / w_r, "branch": sp.branch,
+                            "detail": sp.detail, **({response.vary: sp.parameter}
+                                                    if curve else {})}
+                           for sp in response.special_points],
+        "files": [str(f) for f in files],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(response.message)
+    label = response.vary if curve else "Omega"
+    for b in summary["branches"]:
+        rng = b[key]
+        origin = "" if b["parent"] is None else f", switched from branch {b['parent']}"
+        where = "" if rng is None else f", {label} {rng[0]:.5f} .. {rng[1]:.5f}"
+        print(f"  branch {b['index']}: period {b['q']}{origin}, {b['points']} points"
+              f"{where}; {b['message']}")
+    for sp in summary["special_points"]:
+        at = f"{label} {sp[response.vary]:.6f}  " if curve else ""
+        print(f"  {sp['kind']:<16} {at}Omega {sp['Omega']:.6f}  branch {sp['branch']}  "
+              f"{sp['detail']}")
+    print("written: " + ", ".join(summary["files"]))
+    return 0
+
+
+def run_frf(args: argparse.Namespace) -> int:
+    from clearance_hbm.frf import frequency_response
 
     model = model_from_args(args, FRF_CASE)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
@@ -339,62 +446,41 @@ def run_frf(args: argparse.Namespace) -> int:
         if v <= 0:
             raise InputError(f"{name} must be > 0 (got {v:g})")
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
-    cont = ContinuationOptions() if args.max_step is None else ContinuationOptions(
-        max_step=check_positive("max-step", args.max_step),
-        step=min(ContinuationOptions().step, args.max_step))
-    options = FRFOptions(continuation=cont, stability=not args.no_stability,
-                         branch_switching=not args.no_branch_switching,
-                         max_period=args.max_period)
-    tty = sys.stderr.isatty()
-    show = not args.quiet
-    last = [0.0]
+    options = _frf_options(args)
+    progress = _progress_printer(args, "frf")
+    response = _computed(lambda: frequency_response(model, start * scale, end * scale,
+                                                    settings, options, progress))
+    return _report_curve(args, response)
 
-    def progress(p: Progress) -> None:
-        now = time.monotonic()
-        if show and (p.done or now - last[0] > (0.2 if tty else 2.0)):
-            last[0] = now
-            text = (f"frf: branch {p.branch} (period {p.q}) at Omega {p.Omega:.5f}, "
-                    f"{p.points} points on it, {p.total_points} in all, {p.special} special "
-                    f"point(s), {p.elapsed:.1f} s")
-            print(f"\r{text:<100}" if tty else text, end="" if tty and not p.done else "\n",
-                  file=sys.stderr, flush=True)
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        response = frequency_response(model, start * scale, end * scale, settings, options,
-                                      progress)
-    for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
-    files = save_response(response, args.out)
-    out = os.path.join(args.out, "frf.png")
-    files.append(plot_frequency_response(response, out))
-    if options.stability:
-        files.append(plot_frequency_response(response, os.path.join(args.out, "frf_rms.png"),
-                                             quantity="rms"))
-    w_r = response.reference_frequency
-    summary = {
-        "message": response.message,
-        "branches": [{"index": b.index, "q": b.q, "parent": b.parent, "points": len(b),
-                      "Omega_range": [float(b.omega.min() / w_r), float(b.omega.max() / w_r)]
-                      if len(b) else None, "message": b.message} for b in response.branches],
-        "special_points": [{"kind": sp.kind, "Omega": sp.omega / w_r, "branch": sp.branch,
-                            "detail": sp.detail} for sp in response.special_points],
-        "files": [str(f) for f in files],
-    }
-    if args.json:
-        print(json.dumps(summary, indent=2))
-        return 0
-    print(response.message)
-    for b in summary["branches"]:
-        rng = b["Omega_range"]
-        origin = "" if b["parent"] is None else f", switched from branch {b['parent']}"
-        print(f"  branch {b['index']}: period {b['q']}{origin}, {b['points']} points, Omega "
-              f"{rng[0]:.5f} .. {rng[1]:.5f}; {b['message']}")
-    for sp in summary["special_points"]:
-        print(f"  {sp['kind']:<16} Omega {sp['Omega']:.6f}  branch {sp['branch']}  "
-              f"{sp['detail']}")
-    print("written: " + ", ".join(summary["files"]))
-    return 0
+def run_curve(args: argparse.Namespace) -> int:
+    from clearance_hbm.frf import frequency_response, parameter_curve
+    from clearance_hbm.problem import OMEGA, ParameterLens
+
+    model = model_from_args(args, FRF_CASE)
+    settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
+    options = _frf_options(args)
+    progress = _progress_printer(args, "curve")
+    scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
+    if args.start == args.end:
+        raise InputError(f"--from and --to must differ (both {args.start:g})")
+    if args.vary == OMEGA:
+        if args.omega is not None:
+            raise InputError("--omega is the continued quantity with --vary omega; give "
+                             "--from and --to only")
+        for name, v in (("from", args.start), ("to", args.end)):
+            if v <= 0:
+                raise InputError(f"--{name} must be > 0 for omega (got {v:g})")
+        response = _computed(lambda: frequency_response(
+            model, args.start * scale, args.end * scale, settings, options, progress))
+        return _report_curve(args, response)
+    lens = ParameterLens.of(model, args.vary)  # unknown names fail before any work
+    for v in (args.start, args.end):
+        lens.model_at(model, v)
+    omega, omega_rad = _omega(args, model)
+    response = _computed(lambda: parameter_curve(model, args.vary, args.start, args.end,
+                                                 omega_rad, settings, options, progress))
+    return _report_curve(args, response)
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -442,7 +528,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
-                "validate": run_validate, "study": run_study_command}[args.command](args)
+                "curve": run_curve, "validate": run_validate,
+                "study": run_study_command}[args.command](args)
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)
         return 2

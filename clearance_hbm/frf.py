@@ -40,15 +40,19 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from continuation.floquet import FloquetResult, floquet
-from continuation.pseudo_arclength import Continuation, ContinuationOptions, ContinuationPoint
+from continuation.problem import (STOPPED, ContinuationOptions, ContinuationPoint,
+                                  ContinuationProblem, ContinuationResult, Event, LocatedEvent,
+                                  Stop)
+from continuation.pseudo_arclength import PseudoArclength, branch_from, fold_event
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError, check_int, check_positive
-from formulation.residual import HBSettings, build_residual
+from formulation.residual import HBSettings
 
 from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
                      FrequencyResponse, SpecialPoint)
 from .point import PointOptions, solve_point
+from .problem import OMEGA, HBProblem
 
 
 #: a located period doubling / Neimark-Sacker point must have its critical multiplier(s) this
@@ -91,7 +95,10 @@ class FRFOptions:
 
 @dataclass
 class Progress:
-    """What a progress display shows; passed to the callback after every point."""
+    """What a progress display shows; passed to the callback after every point.
+
+    For a parameter curve ``omega``/``Omega`` are its fixed frequency and ``value`` is the
+    continued parameter ``vary``; for a frequency response ``value`` is Omega."""
 
     branch: int
     q: int
@@ -102,39 +109,72 @@ class Progress:
     special: int
     elapsed: float
     done: bool = False
+    vary: str = OMEGA
+    value: float = float("nan")
 
 
 class _Tracer:
-    """Residual, stability and continuation of one model structure at one discretisation."""
+    """Residual, stability and continuation of one model structure at one discretisation: the
+    harmonic-balance wiring of the generic engine (unknowns y = (a, w) for a frequency
+    response, (a, mu) at fixed w for a curve in a model parameter)."""
 
-    def __init__(self, model: Model, settings: HBSettings, options: FRFOptions,
-                 xscale: np.ndarray) -> None:
+    def __init__(self, problem: HBProblem, settings: HBSettings, options: FRFOptions,
+                 xscale: np.ndarray, bounds: tuple[float, float], value_scale: float) -> None:
+        model = problem.model
         self.model, self.settings, self.options = model, settings, options
-        self.hb = hb = build_residual(model, settings)
+        self.hb = hb = problem.residual(settings)
         self.p = hb.parameter_vector(model)
         self.s = hb.residual_scale(self.p)
         eq = numeric_equations(model)
         self.damping_trace = float(np.trace(np.linalg.solve(eq.M, eq.C)))
         self.ndof = model.ndof
-        RJ = hb.RJ
+        self.lens = problem.lens
+        self.omega = problem.omega
         p, s, nvar = self.p, self.s, hb.nvar
+        if self.lens is None:
+            RJ = hb.RJ
 
-        def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r, Ja, Jw = RJ(y[:nvar], y[nvar], p)
-            J = np.empty((nvar, nvar + 1))
-            J[:, :nvar] = Ja.full()
-            J[:, nvar:] = Jw.full()
-            return r.full().ravel() / s, J / s
+            def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                r, Ja, Jw = RJ(y[:nvar], y[nvar], p)
+                J = np.empty((nvar, nvar + 1))
+                J[:, :nvar] = Ja.full()
+                J[:, nvar:] = Jw.full()
+                return r.full().ravel() / s, J / s
+            name = "w"
+        else:
+            RJd, lens, w = hb.RJ_direction, self.lens, float(problem.omega)
+            dp = lens.direction(p.size)
 
-        scale = np.append(np.repeat(xscale, settings.size), model.reference_frequency())
-        self.continuation = Continuation(evaluate, scale, options.continuation)
+            def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                r, Ja, Jmu = RJd(y[:nvar], w, lens.parameters(p, y[nvar]), dp)
+                J = np.empty((nvar, nvar + 1))
+                J[:, :nvar] = Ja.full()
+                J[:, nvar:] = Jmu.full()
+                return r.full().ravel() / s, J / s
+            name = lens.name
+
+        scale = np.append(np.repeat(xscale, settings.size), value_scale)
+        self.problem = ContinuationProblem(evaluate, scale, bounds={-1: bounds},
+                                           names={-1: name})
+        self.engine = PseudoArclength(self.problem, options.continuation)
         self.hill_evaluations = 0
         self._hill_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
-    def _hill_linear(self, w: float) -> tuple[np.ndarray, np.ndarray]:
+    def at(self, y: np.ndarray) -> tuple[float, np.ndarray, float | None]:
+        """(w, p, parameter or None) of an unknown vector."""
+        if self.lens is None:
+            return float(y[-1]), self.p, None
+        mu = float(y[-1])
+        return float(self.omega), self.lens.parameters(self.p, mu), mu
+
+    def _hill_linear(self, w: float, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Delta1, Delta2 at w. They come from the linear part only: Delta2 does not depend on
         w and Delta1 is affine in it, so two evaluations of CasADi's symbolic linearisation
-        (at w = 0 and w = 1) give them at every w exactly."""
+        (at w = 0 and w = 1) give them at every w exactly. On a parameter curve they can
+        depend on the parameter (C, I) and are evaluated at each point."""
+        if self.lens is not None:
+            D1, D2 = (m.full() for m in self.hb.hill_linear(w, p))
+            return D1, D2
         if self._hill_terms is None:
             A0, B0 = (m.full() for m in self.hb.hill_linear(0.0, self.p))
             A1, _ = (m.full() for m in self.hb.hill_linear(1.0, self.p))
@@ -143,16 +183,26 @@ class _Tracer:
         return A0 + w * dA, B
 
     def floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
-        """Multipliers at y; ``jacobian`` = [dR/da, dR/dw] / s there, if already known."""
+        """Multipliers at y; ``jacobian`` = dR/dy / s there, if already known."""
         nvar = self.hb.nvar
+        w, p, _ = self.at(y)
         if jacobian is None:
-            D0, D1, D2 = (m.full() for m in self.hb.hill(y[:nvar], y[nvar], self.p))
+            D0, D1, D2 = (m.full() for m in self.hb.hill(y[:nvar], w, p))
         else:
             D0 = jacobian[:, :nvar] * self.s
-            D1, D2 = self._hill_linear(y[nvar])
+            D1, D2 = self._hill_linear(w, p)
         self.hill_evaluations += 1
-        nu = y[nvar] / self.settings.subharmonic
-        return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, self.damping_trace)
+        nu = w / self.settings.subharmonic
+        trace = self.damping_trace if self.lens is None else \
+            float(np.trace(np.linalg.solve(D2, D1))) / self.settings.size  # tr(M^-1 C)
+        return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, trace)
+
+    def point(self, cp: ContinuationPoint) -> BranchPoint:
+        fl = cp.data
+        w, _, mu = self.at(cp.y)
+        coeffs = cp.y[:-1].reshape(self.ndof, self.settings.size).copy()
+        return BranchPoint(w, coeffs, None if fl is None else fl.multipliers,
+                           None if fl is None else fl.stable, cp.corrections, cp.residual, mu)
 
 
 def _pd_test(f: FloquetResult) -> float:
@@ -214,211 +264,261 @@ def frequency_response(model: Model, omega_start: float, omega_end: float,
     default guess) with period ``settings.subharmonic`` excitation periods. ``progress`` is
     called with a :class:`Progress` after every point.
     """
+    for name, v in (("omega_start", omega_start), ("omega_end", omega_end)):
+        _check_number(name, v, positive=True)
+    if omega_start == omega_end:
+        raise InputError("omega_start and omega_end must differ")
+    return curve(HBProblem(model, settings), omega_start, omega_end, options, progress)
+
+
+def parameter_curve(model: Model, name: str, start: float, end: float, omega: float,
+                    settings: HBSettings = HBSettings(), options: FRFOptions = FRFOptions(),
+                    progress: Callable[[Progress], None] | None = None) -> FrequencyResponse:
+    """Periodic responses at the fixed excitation frequency ``omega`` (rad/s) as the model
+    parameter ``name`` goes from ``start`` to ``end`` (any scalar of
+    :class:`clearance_hbm.problem.ParameterLens`), with stability, special points and
+    switched branches as for a frequency response; each point's ``parameter`` holds its value.
+    """
+    _check_number("omega", omega, positive=True)
+    for label, v in (("start", start), ("end", end)):
+        _check_number(f"{name} {label}", v)
+    return curve(HBProblem(model, settings, name, float(omega)), start, end, options, progress)
+
+
+def _check_number(name: str, v: object, positive: bool = False) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or \
+            not math.isfinite(v) or (positive and v <= 0):
+        raise InputError(f"{name} must be a finite number{' > 0' if positive else ''} "
+                         f"(got {v!r})")
+
+
+def curve(problem: HBProblem, start: float, end: float, options: FRFOptions = FRFOptions(),
+          progress: Callable[[Progress], None] | None = None) -> FrequencyResponse:
+    """The branches of ``problem`` (a frequency response or a parameter curve) with the
+    continued quantity from ``start`` to ``end``."""
+    if not isinstance(problem, HBProblem):
+        raise InputError("problem must be an HBProblem")
     if not isinstance(options, FRFOptions):
         raise InputError("options must be an FRFOptions")
     if options.blas_threads is None:
-        return _frequency_response(model, omega_start, omega_end, settings, options, progress)
+        return _curve(problem, start, end, options, progress)
     with threadpool_limits(limits=options.blas_threads, user_api="blas"):
-        return _frequency_response(model, omega_start, omega_end, settings, options, progress)
+        return _curve(problem, start, end, options, progress)
 
 
-def _frequency_response(model: Model, omega_start: float, omega_end: float,
-                        settings: HBSettings, options: FRFOptions,
-                        progress: Callable[[Progress], None] | None) -> FrequencyResponse:
-    for name, v in (("omega_start", omega_start), ("omega_end", omega_end)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or \
-                not math.isfinite(v) or v <= 0:
-            raise InputError(f"{name} must be a finite number > 0 (got {v!r})")
-    if omega_start == omega_end:
-        raise InputError("omega_start and omega_end must differ")
-    w_lo, w_hi = sorted((float(omega_start), float(omega_end)))
-    start = solve_point(model, float(omega_start), settings, options.point)
+def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
+           progress: Callable[[Progress], None] | None) -> FrequencyResponse:
+    if start == end:
+        raise InputError(f"the {problem.vary} range must not be empty (start = end = {start:g})")
+    model, settings, lens = problem.model, problem.settings, problem.lens
+    lo, hi = sorted((float(start), float(end)))
+    if lens is None:
+        omega0, model0, what = float(start), model, f"the start frequency {start:g} rad/s"
+        options_dict: dict = {"omega_start": float(start), "omega_end": float(end)}
+        value_scale = model.reference_frequency()
+    else:
+        for v in (start, end):
+            lens.model_at(model, float(v))  # both ends inside the parameter's domain
+        omega0, model0 = float(problem.omega), lens.model_at(model, float(start))
+        what = f"{lens.name} = {start:g} (omega {problem.omega:g} rad/s)"
+        options_dict = {"vary": lens.name, "omega": float(problem.omega),
+                        "start": float(start), "end": float(end)}
+        value_scale = max(abs(float(start)), abs(float(end)))
+    start_sol = solve_point(model0, omega0, settings, options.point)
     response = FrequencyResponse(model, settings, options={
-        "omega_start": float(omega_start), "omega_end": float(omega_end),
-        "stability": options.stability, "branch_switching": options.branch_switching,
-        "max_period": options.max_period})
-    if not start.converged:
-        raise InputError(f"no periodic solution found at the start frequency {omega_start:g} "
-                         f"rad/s: {start.message}")
-    if start.note:
-        raise InputError(f"at the start frequency {omega_start:g} rad/s: {start.note}; start "
-                         "the sub-harmonic branch where it exists, or let branch switching "
-                         "reach it from the period-1 curve")
+        **options_dict, "stability": options.stability,
+        "branch_switching": options.branch_switching, "max_period": options.max_period},
+        vary=problem.vary)
+    if not start_sol.converged:
+        raise InputError(f"no periodic solution found at {what}: {start_sol.message}")
+    if start_sol.note:
+        raise InputError(f"at {what}: {start_sol.note}; start the sub-harmonic branch where it "
+                         "exists, or let branch switching reach it from the period-1 curve")
     clock = time.perf_counter()
-    xscale = _xscale(model, start.coefficients)
+    xscale = _xscale(model0, start_sol.coefficients)
     tracers: dict[HBSettings, _Tracer] = {}
 
     def tracer(st: HBSettings) -> _Tracer:
         if st not in tracers:
-            tracers[st] = _Tracer(model, st, options, xscale)
+            tracers[st] = _Tracer(problem, st, options, xscale, (lo, hi), value_scale)
         return tracers[st]
 
     first = tracer(settings)
-    y0 = np.append(start.coefficients.ravel(), float(omega_start))
-    total = _trace(Branch(0, model, settings), first, y0, None, np.sign(omega_end - omega_start),
-                   w_lo, w_hi, options, response, progress, clock, 0)
+    y0 = np.append(start_sol.coefficients.ravel(), float(start))
+    run = _Run(response, options, progress, clock)
+    run.trace(Branch(0, model, settings, vary=problem.vary), first, y0, None,
+              float(np.sign(end - start)))
     # Doublings are switched in the order found; each is checked when its turn comes, so a
     # doubling where an earlier switched branch came back is not switched again.
     pending = [(response.branches[0], sp) for sp in response.branches[0].special]
+    tol = 1e-3 * first.problem.scale[-1]
     while pending and options.branch_switching:
         parent, sp = pending.pop(0)
         if sp.kind != PERIOD_DOUBLING or 2 * parent.q > options.max_period:
             continue
-        if _already_reached(response, parent, sp):
+        if _already_reached(response, parent, sp, tol):
             sp.detail += "; its period-doubled branch was reached from another doubling"
             continue
         if len(response.branches) >= options.max_branches:
             response.message += "; max_branches reached, not every doubling switched"
             break
-        tr = tracers[parent.settings]
-        child = _switch(parent, sp, tr, tracer, options)
+        child = _switch(parent, sp, tracers[parent.settings], tracer, options)
         if child is None:
             sp.detail += "; switching onto the period-doubled branch failed"
             continue
         branch, y1, t1 = child
         branch.index = len(response.branches)
-        total = _trace(branch, tracers[branch.settings], y1, t1, 0.0, w_lo, w_hi, options,
-                       response, progress, clock, total)
+        run.trace(branch, tracers[branch.settings], y1, t1, 0.0)
         pending += [(branch, s) for s in branch.special]
     if progress is not None:
         last = response.branches[-1]
-        progress(Progress(last.index, last.q, last.points[-1].omega if last.points else 0.0,
-                          (last.points[-1].omega if last.points else 0.0)
-                          / response.reference_frequency, len(last), total,
-                          len(response.special_points), time.perf_counter() - clock, True))
-    response.message = (f"{len(response.branches)} branch(es), {total} points, "
+        pt = last.points[-1] if last.points else None
+        w = pt.omega if pt else 0.0
+        progress(Progress(last.index, last.q, w, w / response.reference_frequency, len(last),
+                          run.total, len(response.special_points), time.perf_counter() - clock,
+                          True, problem.vary, _shown(pt, response) if pt else float("nan")))
+    response.message = (f"{len(response.branches)} branch(es), {run.total} points, "
                         f"{len(response.special_points)} special point(s) in "
                         f"{time.perf_counter() - clock:.3g} s" + response.message)
     return response
 
 
-def _trace(branch: Branch, tr: _Tracer, y0: np.ndarray, direction_vec: np.ndarray | None,
-           direction: float, w_lo: float, w_hi: float, options: FRFOptions,
-           response: FrequencyResponse, progress, clock: float, total: int) -> int:
-    """Follow one branch, filling its points and special points; returns the running total."""
-    response.branches.append(branch)
-    cont = tr.continuation
-    evals0, hill0 = cont.evaluations, tr.hill_evaluations
-    w_r = response.reference_frequency
-    prev: tuple[ContinuationPoint, float, float, float] | None = None
-    odd_prev = None
-    z_first = None
-    for cp in cont.follow(y0, w_lo, w_hi, direction or 1.0, direction_vec):
-        fl = tr.floquet(cp.y, cp.jacobian) if options.stability else None
-        coeffs = cp.y[:-1].reshape(tr.ndof, tr.settings.size).copy()
-        branch.points.append(BranchPoint(cp.w, coeffs, None if fl is None else fl.multipliers,
-                                         None if fl is None else fl.stable, cp.corrections,
-                                         cp.residual))
-        total += 1
-        g_f = float(cp.tangent[-1])
-        g_pd = _pd_test(fl) if fl is not None else 1.0
-        g_ns = _ns_test(fl) if fl is not None and tr.ndof > 1 else 1.0
-        if prev is not None:
-            p_cp, p_f, p_pd, p_ns = prev
-            index = len(branch.points) - 2
-            if p_f * g_f < 0:
-                _locate(branch, tr, FOLD, p_cp, cp, p_f, g_f, index, options)
-            if fl is not None and p_pd * g_pd < 0:
-                _locate(branch, tr, PERIOD_DOUBLING, p_cp, cp, p_pd, g_pd, index, options)
-            if fl is not None and p_ns * g_ns < 0:
-                _locate(branch, tr, NEIMARK_SACKER, p_cp, cp, p_ns, g_ns, index, options)
-        prev = (cp, g_f, g_pd, g_ns)
-        odd = _odd_part(cp.y, tr) if branch.parent is not None else None
-        if odd is not None and odd_prev is not None:
-            # a switched branch is back on its parent where its odd harmonics pass through
-            # zero: beyond, the same orbits follow shifted by the parent's period (the
-            # pitchfork's other side), so consecutive odd parts turn anti-parallel
-            if odd @ odd_prev < 0:
-                branch.points.pop()
-                total -= 1
-                # a fold located on the last segments is the pitchfork itself, where w has its
-                # extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
-                last = len(branch.points) - 2
-                branch.special = [sp for sp in branch.special
-                                  if sp.index < last or sp.kind != FOLD]
-                w_a = branch.points[-1].omega
-                branch.rejoin = (min(w_a, cp.w), max(w_a, cp.w))
-                branch.message = (f"returned to the period-{branch.q // 2} branch between Omega "
-                                  f"{branch.rejoin[0] / w_r:.6g} and {branch.rejoin[1] / w_r:.6g}")
-                break
-        odd_prev = odd
-        if progress is not None:
-            progress(Progress(branch.index, branch.q, cp.w, cp.w / w_r, len(branch.points),
-                              total, len(response.special_points), time.perf_counter() - clock))
-        z = cp.y / cont.scale
-        if z_first is None:
-            z_first = z
-        elif cp.arclength > 10 * options.continuation.max_step and \
-                np.linalg.norm(z - z_first) < options.continuation.max_step:
-            branch.message = "the branch closed on itself (an isola)"
-            break
-    else:
-        last = branch.points[-1].omega if branch.points else float("nan")
-        branch.message = f"{cont.message} (last point at Omega {last / w_r:.8g})"
-    if branch.unconfirmed:
-        branch.message += (f"; {branch.unconfirmed} sign change(s) of a multiplier test function "
-                           "without a critical multiplier (the selection of the Floquet exponents "
-                           "changed) not reported")
-    branch.evaluations = cont.evaluations - evals0 + tr.hill_evaluations - hill0
-    branch.invalidate()
-    return total
+def _shown(pt: BranchPoint, response: FrequencyResponse) -> float:
+    """The continued quantity as shown: Omega, or the parameter's value."""
+    return pt.omega / response.reference_frequency if pt.parameter is None else pt.parameter
+
+
+class _Run:
+    """Follows branches into one response: events, the rejoin of a switched branch, progress."""
+
+    def __init__(self, response: FrequencyResponse, options: FRFOptions,
+                 progress: Callable[[Progress], None] | None, clock: float) -> None:
+        self.response, self.options, self.progress, self.clock = response, options, progress, clock
+        self.total = 0
+
+    def trace(self, branch: Branch, tr: _Tracer, y0: np.ndarray,
+              direction_vec: np.ndarray | None, direction: float) -> None:
+        """Follow one branch, filling its points and special points."""
+        response, options = self.response, self.options
+        response.branches.append(branch)
+        hill0 = tr.hill_evaluations
+        w_r = response.reference_frequency
+        monitor = (lambda cp: tr.floquet(cp.y, cp.jacobian)) if options.stability else None
+        events = [fold_event(tr.problem, FOLD)]
+        if options.stability:
+            events.append(Event(PERIOD_DOUBLING, lambda cp: _pd_test(cp.data),
+                                confirm=_pd_confirm))
+            if tr.ndof > 1:
+                events.append(Event(NEIMARK_SACKER, lambda cp: _ns_test(cp.data),
+                                    confirm=_ns_confirm))
+        before = self.total
+        z_first: list[np.ndarray] = []
+        max_step = options.continuation.max_step
+
+        def stop(res: ContinuationResult) -> Stop | None:
+            pts = res.points
+            cp = pts[-1]
+            if branch.parent is not None and len(pts) >= 2 and \
+                    _odd_part(cp.y, tr) @ _odd_part(pts[-2].y, tr) < 0:
+                # a switched branch is back on its parent where its odd harmonics pass through
+                # zero: beyond, the same orbits follow shifted by the parent's period (the
+                # pitchfork's other side), so consecutive odd parts turn anti-parallel. A fold
+                # located on the last segments is the pitchfork itself, where the parameter has
+                # its extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
+                last = len(pts) - 3
+                res.events = [e for e in res.events if e.index < last or e.name != FOLD]
+                a, b = float(pts[-2].y[-1]), float(cp.y[-1])
+                branch.rejoin = (min(a, b), max(a, b))
+                lo, hi = (v / w_r if tr.lens is None else v for v in branch.rejoin)
+                what = "Omega" if tr.lens is None else tr.lens.name
+                return Stop(f"returned to the period-{branch.q // 2} branch between {what} "
+                            f"{lo:.6g} and {hi:.6g}", drop=True)
+            z = cp.y / tr.problem.scale
+            if not z_first:
+                z_first.append(z)
+            elif cp.arclength > 10 * max_step and np.linalg.norm(z - z_first[0]) < max_step:
+                return Stop("the branch closed on itself (an isola)")
+            return None
+
+        def callback(res: ContinuationResult) -> None:
+            self.total = before + len(res.points)
+            if self.progress is not None:
+                pt = tr.point(res.points[-1])
+                self.progress(Progress(branch.index, branch.q, pt.omega, pt.omega / w_r,
+                                       len(res.points), self.total,
+                                       len(response.special_points) + len(res.events),
+                                       time.perf_counter() - self.clock, False, branch.vary,
+                                       _shown(pt, response)))
+
+        res = tr.engine.run(y0, direction=direction or 1.0, tangent=direction_vec,
+                            monitor=monitor, events=events, stop=stop, callback=callback)
+        branch.points = [tr.point(cp) for cp in res.points]
+        self.total = before + len(branch.points)
+        for ev in res.events:
+            branch.special.append(_special(ev, tr, branch))
+        branch.special.sort(key=lambda sp: sp.index)
+        if res.status == STOPPED:
+            branch.message = res.message
+        else:
+            last = branch.points[-1] if branch.points else None
+            where = ("nan" if last is None else f"{_shown(last, response):.8g}")
+            what = "Omega" if tr.lens is None else tr.lens.name
+            branch.message = f"{res.message} (last point at {what} {where})"
+        branch.unconfirmed = sum(res.unconfirmed.values())
+        if branch.unconfirmed:
+            branch.message += (f"; {branch.unconfirmed} sign change(s) of a multiplier test "
+                               "function without a critical multiplier (the selection of the "
+                               "Floquet exponents changed) not reported")
+        branch.evaluations = res.evaluations + tr.hill_evaluations - hill0
+        branch.invalidate()
+
+
+def _pd_confirm(cp: ContinuationPoint) -> tuple[str | None, bool]:
+    # A sign change of a multiplier test function without a critical multiplier at the located
+    # point comes from the selection of the Floquet exponents changing between two points,
+    # not from a bifurcation: such a zero is not reported (the branch message counts them).
+    fl = cp.data
+    if fl is None:
+        return "", False
+    k = int(np.argmin(np.abs(fl.multipliers + 1.0)))
+    if abs(fl.multipliers[k] + 1.0) > CRITICAL_TOL:
+        return None, True
+    return f"; multiplier {fl.multipliers[k].real:.6g}", False
+
+
+def _ns_confirm(cp: ContinuationPoint) -> tuple[str | None, bool]:
+    fl = cp.data
+    if fl is None:
+        return "", False
+    pair = fl.multipliers[np.argsort(np.abs(np.abs(fl.multipliers) - 1.0))[:2]]
+    if np.all(np.abs(pair.imag) < 1e-6):
+        return None, False  # a real pair with product 1: not a Neimark-Sacker point
+    if np.max(np.abs(np.abs(pair) - 1.0)) > CRITICAL_TOL:
+        return None, True
+    return f"; critical pair {pair[0]:.4g}, {pair[1]:.4g}", False
+
+
+def _special(ev: LocatedEvent, tr: _Tracer, branch: Branch) -> SpecialPoint:
+    pt = tr.point(ev.point)
+    how = "located" if ev.located else "not refined (corrector failed)"
+    return SpecialPoint(ev.name, pt.omega, branch.index, ev.index, pt.coefficients,
+                        pt.multipliers, how + ev.detail, pt.parameter)
 
 
 def _odd_part(y: np.ndarray, tr: _Tracer) -> np.ndarray:
     """Scaled coefficients of the odd harmonics (of the branch's base frequency)."""
-    A = (y[:-1] / tr.continuation.scale[:-1]).reshape(tr.ndof, tr.settings.size)
+    A = (y[:-1] / tr.problem.scale[:-1]).reshape(tr.ndof, tr.settings.size)
     k = np.arange(1, tr.settings.harmonics + 1)
     odd = np.flatnonzero(k % 2 == 1)
     return np.concatenate([A[:, 2 * odd + 1], A[:, 2 * odd + 2]], axis=1).ravel()
 
 
-def _locate(branch: Branch, tr: _Tracer, kind: str, a: ContinuationPoint, b: ContinuationPoint,
-            g_a: float, g_b: float, index: int, options: FRFOptions) -> None:
-    cont = tr.continuation
-    cache: dict[int, FloquetResult] = {}
-
-    def test(pt: ContinuationPoint) -> float:
-        if kind == FOLD:
-            return float(pt.tangent[-1])
-        f = cache[id(pt)] = tr.floquet(pt.y, pt.jacobian)
-        return _pd_test(f) if kind == PERIOD_DOUBLING else _ns_test(f)
-
-    found = cont.locate(a, b, test, g_a, g_b)
-    if found is None:
-        found, how = (a if abs(g_a) < abs(g_b) else b), "not refined (corrector failed)"
-    else:
-        how = "located"
-    fl = cache.get(id(found)) or (tr.floquet(found.y) if options.stability else None)
-    detail = how
-    # A sign change of a multiplier test function without a critical multiplier at the located
-    # point comes from the selection of the Floquet exponents changing between two points,
-    # not from a bifurcation: such a zero is not reported (the branch message counts them).
-    if kind == NEIMARK_SACKER and fl is not None:
-        pair = fl.multipliers[np.argsort(np.abs(np.abs(fl.multipliers) - 1.0))[:2]]
-        if np.all(np.abs(pair.imag) < 1e-6):
-            return  # a real pair with product 1: not a Neimark-Sacker point
-        if np.max(np.abs(np.abs(pair) - 1.0)) > CRITICAL_TOL:
-            branch.unconfirmed += 1
-            return
-        detail += f"; critical pair {pair[0]:.4g}, {pair[1]:.4g}"
-    if kind == PERIOD_DOUBLING and fl is not None:
-        k = int(np.argmin(np.abs(fl.multipliers + 1.0)))
-        if abs(fl.multipliers[k] + 1.0) > CRITICAL_TOL:
-            branch.unconfirmed += 1
-            return
-        detail += f"; multiplier {fl.multipliers[k].real:.6g}"
-    coeffs = found.y[:-1].reshape(tr.ndof, tr.settings.size).copy()
-    branch.special.append(SpecialPoint(kind, found.w, branch.index, index, coeffs,
-                                       None if fl is None else fl.multipliers, detail))
-    branch.special.sort(key=lambda sp: sp.index)
-
-
-def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoint) -> bool:
+def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoint,
+                     tol: float) -> bool:
     """Has a branch switched from ``parent`` already come back to it at this doubling?"""
-    tol = 1e-3 * response.reference_frequency
     for b in response.branches:
         if b.parent == parent.index and b.rejoin is not None and \
-                b.rejoin[0] - tol <= sp.omega <= b.rejoin[1] + tol:
+                b.rejoin[0] - tol <= sp.value <= b.rejoin[1] + tol:
             return True
     return False
 
@@ -429,19 +529,14 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
     st = parent.settings
     child_settings = replace(st, harmonics=2 * st.harmonics, samples=2 * st.samples,
                              subharmonic=2 * st.subharmonic)
-    y_pd = np.append(sp.coefficients.ravel(), sp.omega)
-    fl = tr.floquet(y_pd)
+    fl = tr.floquet(np.append(sp.coefficients.ravel(), sp.value))
     direction = doubling_direction(fl, tr.ndof, st.harmonics, st.samples)
-    child_tr = tracer(child_settings)
-    cont = child_tr.continuation
-    base = np.append(embed(sp.coefficients).ravel(), sp.omega)
-    t = np.append(direction.ravel(), 0.0) / cont.scale
-    t /= np.linalg.norm(t)
-    z_pred = base / cont.scale + options.switch_step * t
-    trial = cont.correct(z_pred, t)
-    if trial is None:
+    child = tracer(child_settings)
+    base = np.append(embed(sp.coefficients).ravel(), sp.value)
+    start = branch_from(child.engine, base, np.append(direction.ravel(), 0.0),
+                        options.switch_step)
+    if start is None:
         return None
-    z1 = trial[0]
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,
-                    origin=parent.special.index(sp))
-    return branch, z1 * cont.scale, t
+                    origin=parent.special.index(sp), vary=parent.vary)
+    return branch, start[0], start[1]

@@ -93,6 +93,7 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
 
     path = Path(path)
     w_r = response.reference_frequency
+    curve = response.vary != "omega"  # a curve in a model parameter: that parameter on x
     names = QUANTITIES[quantity]
     fig, ax = plt.subplots(figsize=(7, 4.5))
     periods: set[int] = set()
@@ -103,7 +104,7 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
             continue
         colour = period_colour(b.q)
         periods.add(b.q)
-        x = b.omega / w_r
+        x = b.values if curve else b.omega / w_r
         runs = stability_runs(b.stable)
         for name in names:
             y = b.column(name)
@@ -116,10 +117,11 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
             marker, label = SPECIAL_MARKERS.get(sp.kind, ("*", sp.kind))
             if sp.kind not in kinds:
                 kinds.append(sp.kind)
-            summary = HBMSolution(b.model, b.settings, sp.omega,
+            summary = HBMSolution(b.model_at(sp.parameter), b.settings, sp.omega,
                                   np.asarray(sp.coefficients, dtype=float), True, 0, 0.0).summary()
             for name in names:
-                ax.plot([sp.omega / w_r], [getattr(summary, name)], marker, ms=7, mfc=colour,
+                ax.plot([sp.value if curve else sp.omega / w_r], [getattr(summary, name)],
+                        marker, ms=7, mfc=colour,
                         mec="k", mew=0.8, ls="none", zorder=5)
     couplings = numeric_equations(response.model).couplings
     if quantity == "extremes" and couplings:
@@ -137,10 +139,12 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
         marker, label = SPECIAL_MARKERS.get(kind, ("*", kind))
         handles.append(Line2D([], [], marker=marker, ls="none", mfc="w", mec="k", ms=7,
                               label=label))
-    ax.set_xlabel("Omega")
+    ax.set_xlabel(response.vary if curve else "Omega")
     ax.set_ylabel("delta (rad)" if quantity == "extremes" else "delta rms (rad)")
-    ax.set_title(title if title is not None else
-                 f"frequency response: {', '.join(names)} of delta", fontsize=10)
+    default = (f"{', '.join(names)} of delta against {response.vary} at Omega "
+               f"{response.options.get('omega', float('nan')) / w_r:.6g}" if curve else
+               f"frequency response: {', '.join(names)} of delta")
+    ax.set_title(title if title is not None else default, fontsize=10)
     if handles:
         ax.legend(handles=handles, loc="best", fontsize=8)
     return _save(fig, ax, path)

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from collections import OrderedDict
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from continuation.arclength import ArclengthOptions, PathFollower
 from continuation.newton import NewtonOptions, NewtonResult, NewtonSolver
+from continuation.problem import REACHED_BOUND, ContinuationOptions, ContinuationProblem
+from continuation.pseudo_arclength import PseudoArclength
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
@@ -16,44 +18,75 @@ from formulation.initial_guess import linear_guess, mean_point, subharmonic_seed
 from formulation.residual import HarmonicBalance, HBSettings, build_residual
 from formulation.solution import HBMSolution
 
-_SOLVERS: dict[tuple, NewtonSolver | PathFollower] = {}
+#: Newton solvers per residual (keyed by its structure key, not by object identity) and options;
+#: bounded like the residual cache it sits on
+_SOLVERS: "OrderedDict[tuple, NewtonSolver]" = OrderedDict()
+_SOLVERS_SIZE = 32
+
+#: the amplitude homotopy's steps: the excitation factor lam and unscaled coefficients
+HOMOTOPY = ContinuationOptions(step=0.05, min_step=1e-5, max_step=0.5, max_corrections=12,
+                               max_points=2000)
 
 
 def _solver(hb: HarmonicBalance, options: NewtonOptions) -> NewtonSolver:
-    key = (id(hb), options)
+    key = (getattr(hb, "key", None) or id(hb), options)
     if key not in _SOLVERS:
         _SOLVERS[key] = NewtonSolver(hb.scaled, options, hb.scaled_jacobian)
+        while len(_SOLVERS) > _SOLVERS_SIZE:
+            _SOLVERS.popitem(last=False)
     return _SOLVERS[key]
 
 
-def _follower(hb: HarmonicBalance, options: ArclengthOptions) -> PathFollower:
-    key = (id(hb), options)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = PathFollower(hb.scaled, options, hb.scaled_jacobian)
-    return _SOLVERS[key]
+def _homotopy_residual(hb: HarmonicBalance, wps0: np.ndarray):
+    """(x, lam) -> R / s and [dR/dx, dR/dlam] / s at fixed w and p. lam scales the harmonic
+    excitation, which enters R linearly and alone: dR/dlam = R(0, 1) - R(0, 0), a constant."""
+    one = wps0.copy()
+    one[-1] = 1.0
+    zero = np.zeros(hb.nvar)
+    dlam = (np.asarray(hb.scaled(zero, one), dtype=float)
+            - np.asarray(hb.scaled(zero, wps0), dtype=float)).ravel()
+
+    def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        wps = wps0.copy()
+        wps[-1] = y[-1]
+        J, r = hb.scaled_jacobian(y[:-1], wps)
+        return np.asarray(r, dtype=float).ravel(), np.column_stack([np.asarray(J, float), dlam])
+    return evaluate
 
 
 def amplitude_homotopy(model: Model, hb: HarmonicBalance, omega: float, p: np.ndarray,
-                       start: np.ndarray, options: ArclengthOptions) -> NewtonResult:
+                       start: np.ndarray, options: ContinuationOptions = HOMOTOPY
+                       ) -> NewtonResult:
     """From the static equilibrium (no harmonic excitation, lam = 0) to the full excitation
-    (lam = 1) by arclength continuation in lam, through any folds in the amplitude.
+    (lam = 1) by pseudo-arc-length continuation in lam (the package's one engine), through any
+    folds in the amplitude.
 
     With only odd excitation orders, lam = -1 is the same problem half an excitation period
     later, so a path that turns back and reaches lam = -1 is as good: the solution is shifted.
+    Otherwise the path is abandoned there.
     """
-    p0 = hb.solver_parameters(omega, p, 0.0)
-    dp = np.zeros_like(p0)
-    dp[-1] = 1.0
+    wps0 = hb.solver_parameters(omega, p, 0.0)
     orders = [order for order, _, _ in numeric_equations(model).harmonics]
     odd = all(order % 2 == 1 for order in orders)
-    path = _follower(hb, options).follow(start, 0.0, 1.0, p0, dp, -1.0 if odd else None)
+    problem = ContinuationProblem(_homotopy_residual(hb, wps0), np.ones(hb.nvar + 1),
+                                  bounds={-1: (-1.0, 1.0)}, names={-1: "lam"})
+    engine = PseudoArclength(problem, options)
+    # the static equilibrium start: correct it at lam = 0 first (it is a guess)
+    y0 = engine.correct_fixed(np.append(np.asarray(start, float), 0.0))
+    if y0 is None:
+        return NewtonResult(np.asarray(start, float), False, engine.evaluations, float("inf"),
+                            "amplitude-homotopy", "the static equilibrium did not converge")
+    path = engine.run(y0[0], direction=1.0)
     last = path.points[-1] if path.points else None
-    x = last.x if last else start
-    if path.reached and last.mu < 0:
+    reached = path.status == REACHED_BOUND and last is not None and (
+        last.y[-1] == 1.0 or (odd and last.y[-1] == -1.0))
+    x = last.y[:-1] if last is not None else np.asarray(start, float)
+    if reached and last.y[-1] < 0:
         x = _half_period_shift(x, hb)
-    return NewtonResult(x, path.reached, path.evaluations,
-                        last.residual_norm if path.reached else float("inf"),
-                        "amplitude-homotopy", path.message)
+    message = "reached the end of the path" if reached else path.message or path.status
+    return NewtonResult(x, reached, path.evaluations + y0[1],
+                        last.residual if reached else float("inf"), "amplitude-homotopy",
+                        message)
 
 
 @dataclass(frozen=True)
@@ -68,7 +101,7 @@ class PointOptions:
     genuine sub-harmonic."""
 
     newton: NewtonOptions = NewtonOptions()
-    homotopy: ArclengthOptions | None = field(default_factory=ArclengthOptions)
+    homotopy: ContinuationOptions | None = HOMOTOPY
     simulation_guess: bool = True
     min_subharmonic_content: float = 1e-4
 

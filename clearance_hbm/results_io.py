@@ -5,12 +5,14 @@ A result directory holds two files:
 ``branches.csv``
     One row per branch point, for spreadsheets and plotting tools. Columns, in this order::
 
-        branch, q, omega, Omega, mean, max, min, rms, p2p, regime, stable,
+        branch, q, omega, Omega, [NAME,] mean, max, min, rms, p2p, regime, stable,
         max_abs_multiplier, iterations, residual,
         mu1_re, mu1_im, ..., mu{2n}_re, mu{2n}_im,      (Floquet multipliers; empty if not computed)
         c0, c1, s1, ..., cH, sH                         (one degree of freedom), or
         dof0_c0, ..., dof0_sH, dof1_c0, ...             (several; K the 0-based coordinate index)
 
+    NAME (a curve in a model parameter, ``clearance-hbm curve --vary NAME``) is the value of the
+    continued parameter at the point; omega is then the curve's fixed frequency.
     omega is in rad/s, Omega = omega / w_r with w_r the model's reference frequency; mean ... p2p
     and regime are of the primary response (the first clearance's relative displacement);
     stable is ``true``, ``false`` or empty (not computed). The coefficients are those of the base
@@ -56,6 +58,15 @@ SUMMARY_COLUMNS = ("mean", "max", "min", "rms", "p2p")
 
 
 # -- column names -------------------------------------------------------------------------------
+def base_columns(vary: str = "omega") -> list[str]:
+    """The leading columns; a parameter curve has a column named after its parameter after
+    Omega."""
+    cols = list(BASE_COLUMNS)
+    if vary != "omega":
+        cols.insert(cols.index("Omega") + 1, vary)
+    return cols
+
+
 def multiplier_columns(count: int) -> list[str]:
     """mu1_re, mu1_im, ..., for ``count`` multipliers."""
     return [f"mu{k}_{part}" for k in range(1, count + 1) for part in ("re", "im")]
@@ -111,7 +122,7 @@ def save_response(response: FrequencyResponse, directory: str | Path) -> list[Pa
                              if p.multipliers is not None])
     mu_cols = multiplier_columns(n_mu)
     coef_cols = coefficient_columns(ndof, harmonics)
-    header = list(BASE_COLUMNS) + mu_cols + coef_cols
+    header = base_columns(response.vary) + mu_cols + coef_cols
 
     meta = {
         "format": FORMAT,
@@ -120,6 +131,7 @@ def save_response(response: FrequencyResponse, directory: str | Path) -> list[Pa
         "reference_frequency": w_r,
         "settings": _settings_dict(response.settings),
         "options": response.options,
+        "vary": response.vary,
         "message": response.message,
         "columns": header,
         "branches": [_branch_meta(b, response) for b in response.branches],
@@ -135,7 +147,7 @@ def save_response(response: FrequencyResponse, directory: str | Path) -> list[Pa
         writer = csv.writer(fh)
         writer.writerow(header)
         for b in response.branches:
-            for row in _branch_rows(b, w_r, n_mu, ndof, harmonics):
+            for row in _branch_rows(b, w_r, n_mu, ndof, harmonics, response.vary != "omega"):
                 writer.writerow(row)
 
     json_path = directory / JSON_NAME
@@ -156,8 +168,8 @@ def _branch_meta(b: Branch, response: FrequencyResponse) -> dict[str, Any]:
     return out
 
 
-def _branch_rows(b: Branch, w_r: float, n_mu: int, ndof: int,
-                 harmonics: int) -> Iterable[list[str]]:
+def _branch_rows(b: Branch, w_r: float, n_mu: int, ndof: int, harmonics: int,
+                 parameter: bool) -> Iterable[list[str]]:
     if not b.points:
         return
     b.invalidate()  # summaries from the points as they are now
@@ -166,6 +178,8 @@ def _branch_rows(b: Branch, w_r: float, n_mu: int, ndof: int,
     for i, pt in enumerate(b.points):
         regime = b.solution(i).regime()
         row = [str(b.index), str(b.q), _num(pt.omega), _num(pt.omega / w_r)]
+        if parameter:
+            row.append(_num(pt.parameter))
         row += [_num(columns[name][i]) for name in SUMMARY_COLUMNS]
         row += ["" if regime is None else regime.regime,
                 "" if pt.stable is None else ("true" if pt.stable else "false")]
@@ -265,7 +279,10 @@ def _multipliers(pairs: Any) -> np.ndarray | None:
 def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
              csv_path: Path) -> FrequencyResponse:
     model = model_from_dict(meta["model"])
+    vary = str(meta.get("vary", "omega"))
     col = {name: k for k, name in enumerate(header)}
+    if vary != "omega" and vary not in col:
+        raise InputError(f"{csv_path.name} lacks the column {vary!r} of its parameter curve")
     mu_count = sum(1 for name in header if name.startswith("mu") and name.endswith("_re"))
     specials = [_special(d) for d in meta["special_points"]]
     branches: list[Branch] = []
@@ -290,7 +307,7 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
             if row[col["branch"]] != str(bm["index"]):
                 raise InputError(f"{where} belongs to branch {row[col['branch']]!r}, expected "
                                  f"{bm['index']}")
-            points.append(_point(row, col, mu_count, coef_cols, b_model.ndof, where))
+            points.append(_point(row, col, mu_count, coef_cols, b_model.ndof, where, vary))
             r += 1
         n_special = int(bm["special_points"])
         branches.append(Branch(
@@ -298,18 +315,18 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
             special=specials[s: s + n_special], parent=bm["parent"], origin=bm["origin"],
             message=str(bm["message"]), evaluations=int(bm["evaluations"]),
             rejoin=None if bm.get("rejoin") is None else (float(bm["rejoin"][0]),
-                                                           float(bm["rejoin"][1]))))
+                                                           float(bm["rejoin"][1])), vary=vary))
         s += n_special
     if r != len(rows):
         raise InputError(f"{csv_path.name} has {len(rows)} rows, response.json accounts for {r}")
     if s != len(specials):
         raise InputError(f"response.json lists {len(specials)} special points, its branches {s}")
     return FrequencyResponse(model=model, settings=_settings(meta["settings"]), branches=branches,
-                             options=meta["options"], message=str(meta["message"]))
+                             options=meta["options"], message=str(meta["message"]), vary=vary)
 
 
 def _point(row: list[str], col: dict[str, int], mu_count: int, coef_cols: list[str],
-           ndof: int, where: str) -> BranchPoint:
+           ndof: int, where: str, vary: str = "omega") -> BranchPoint:
     mu = []
     for k in range(1, mu_count + 1):
         re, im = row[col[f"mu{k}_re"]], row[col[f"mu{k}_im"]]
@@ -321,12 +338,14 @@ def _point(row: list[str], col: dict[str, int], mu_count: int, coef_cols: list[s
         omega=_float(row[col["omega"]], where), coefficients=coef,
         multipliers=np.array(mu, dtype=complex) if mu else None,
         stable=_stable(row[col["stable"]], where),
-        iterations=int(row[col["iterations"]]), residual=_float(row[col["residual"]], where))
+        iterations=int(row[col["iterations"]]), residual=_float(row[col["residual"]], where),
+        parameter=None if vary == "omega" else _float(row[col[vary]], where))
 
 
 def _special(d: dict[str, Any]) -> SpecialPoint:
     return SpecialPoint(
         kind=str(d["kind"]), omega=float(d["omega"]), branch=int(d["branch"]),
         index=int(d["index"]), coefficients=np.array(d["coefficients"], dtype=float),
-        multipliers=_multipliers(d.get("multipliers")), detail=str(d.get("detail", "")))
+        multipliers=_multipliers(d.get("multipliers")), detail=str(d.get("detail", "")),
+        parameter=None if d.get("parameter") is None else float(d["parameter"]))
 

@@ -2,8 +2,9 @@
 
 Generic: nothing here knows about clearances or harmonic balance. The first attempt is CasADi's
 ``rootfinder`` (plain Newton with the exact Jacobian CasADi derives from the Function); if that
-fails, a damped Newton with backtracking on ||r|| (same exact Jacobian), and last a
-least-squares minimisation of ||r||^2 with IPOPT. Every result is checked on the residual itself
+fails, a damped Newton with backtracking on ||r|| (same exact Jacobian, through
+:func:`newton`, the package's one Newton loop), and last a least-squares minimisation of
+||r||^2 with IPOPT. Every result is checked on the residual itself
 before it is called converged.
 """
 
@@ -13,7 +14,7 @@ import contextlib
 import os
 import sys
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -113,31 +114,14 @@ class NewtonSolver:
                             str(stats.get("return_status", "")))
 
     def _damped(self, x: np.ndarray, p: Sequence[float]) -> NewtonResult:
-        x = x.copy()
-        J, r = (np.asarray(v, dtype=float) for v in self._jac(x, p))
-        r = r.ravel()
-        norm = float(np.max(np.abs(r)))
-        for it in range(1, self.options.max_iter + 1):
-            try:
-                dx = np.linalg.solve(J, -r)
-            except np.linalg.LinAlgError:
-                dx = np.linalg.lstsq(J, -r, rcond=None)[0]
-            lam = 1.0
-            while lam > 1e-6:
-                xt = x + lam * dx
-                Jt, rt = (np.asarray(v, dtype=float) for v in self._jac(xt, p))
-                rt = rt.ravel()
-                nt = float(np.max(np.abs(rt)))
-                if np.isfinite(nt) and nt < (1.0 - 1e-4 * lam) * norm:
-                    break
-                lam *= 0.5
-            else:
-                return NewtonResult(x, False, it, norm, "damped-newton", "line search failed")
-            x, r, J, norm = xt, rt, Jt, nt
-            if norm <= self.options.tol:
-                return NewtonResult(x, True, it, norm, "damped-newton", "converged")
-        return NewtonResult(x, False, self.options.max_iter, norm, "damped-newton",
-                            "maximum iterations reached")
+        def fun(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            J, r = self._jac(x, p)
+            return np.asarray(r, dtype=float).ravel(), np.asarray(J, dtype=float)
+
+        it = newton(fun, x, self.options.tol, self.options.max_iter, lstsq=True,
+                    line_search=True)
+        return NewtonResult(it.x, it.converged, it.iterations, it.norm, "damped-newton",
+                            it.message)
 
     def _least_squares(self, x0: np.ndarray, p: Sequence[float]) -> NewtonResult:
         if self._nlp is None:
@@ -155,6 +139,73 @@ class NewtonSolver:
         norm = self.norm(x, p)
         return NewtonResult(x, bool(norm <= self.options.tol), int(stats.get("iter_count", 0)),
                             norm, "ipopt-least-squares", str(stats.get("return_status", "")))
+
+
+@dataclass
+class NewtonIterate:
+    """Where :func:`newton` ended: the iterate, its residual's max-norm and Jacobian there."""
+
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    norm: float
+    jacobian: np.ndarray | None
+    message: str
+
+
+def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray,
+           tol: float, max_iter: int, *, lstsq: bool = False, line_search: bool = False,
+           norm_rows: int | None = None) -> NewtonIterate:
+    """Newton-Raphson on fun(x) = (r, dr/dx) with a square Jacobian: the one iteration loop of
+    the package (the continuation's correctors and the damped fallback above use it).
+
+    Converged when ||r||_inf <= tol (checked before each step, so at most ``max_iter`` steps).
+    A singular Jacobian ends the iteration unless ``lstsq`` (then the least-squares step).
+    ``line_search`` halves the step until ||r|| decreases (Armijo on the max-norm). Not
+    CasADi's rootfinder: the correctors change the system at every call (the hyperplane of the
+    pseudo-arc-length step, a fixed coordinate) and need the Jacobian at the converged point for
+    the next tangent, which the rootfinder does not return. ``norm_rows``: only r[:norm_rows]
+    counts for convergence (rows that are linear and hold anyway, like the hyperplane's).
+    """
+    rows = slice(None, norm_rows)
+
+    def measure(r: np.ndarray) -> float:
+        part = r[rows]
+        return float(np.max(np.abs(part))) if part.size else 0.0
+
+    x = np.array(x0, dtype=float)
+    r, J = fun(x)
+    norm = measure(r)
+    for k in range(max_iter + 1):
+        if not np.isfinite(norm):
+            return NewtonIterate(x, False, k, norm, None, "residual not finite")
+        if norm <= tol:
+            return NewtonIterate(x, True, k, norm, J, "converged")
+        if k == max_iter:
+            break
+        try:
+            dx = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:
+            if not lstsq:
+                return NewtonIterate(x, False, k, norm, J, "singular Jacobian")
+            dx = np.linalg.lstsq(J, -r, rcond=None)[0]
+        if not line_search:
+            x = x + dx
+            r, J = fun(x)
+            norm = measure(r)
+            continue
+        lam = 1.0
+        while lam > 1e-6:
+            xt = x + lam * dx
+            rt, Jt = fun(xt)
+            nt = measure(rt)
+            if np.isfinite(nt) and nt < (1.0 - 1e-4 * lam) * norm:
+                break
+            lam *= 0.5
+        else:
+            return NewtonIterate(x, False, k + 1, norm, J, "line search failed")
+        x, r, J, norm = xt, rt, Jt, nt
+    return NewtonIterate(x, False, max_iter, norm, J, "maximum iterations reached")
 
 
 @contextlib.contextmanager

@@ -1,16 +1,22 @@
-"""Arc-length continuation of R(a, w) = 0 in y = (a, w) with adaptive steps (Section 3, Eq. 24).
+"""Pseudo-arc-length continuation of R(y) = 0 with adaptive steps, events and branch
+switching (Section 3, Eq. 24): the package's one continuation algorithm.
 
-Generic: the residual comes as a callable y -> (R, [dR/da, dR/dw]) with the exact augmented
-Jacobian (for the harmonic balance, the CasADi Function ``RJ``); nothing here knows what a or w
-mean. Work is done in scaled variables z = y / scale so that coefficients and frequency of very
-different size count alike in the arc length.
+Generic: the problem (:class:`continuation.problem.ContinuationProblem`) gives y -> (R, dR/dy)
+with the exact augmented Jacobian (for the harmonic balance, CasADi's); nothing here knows what
+the unknowns mean. The frequency response (the parameter is w), curves in a model parameter,
+loci of bifurcations (the unknowns extended by a second parameter) and the excitation-amplitude
+homotopy of a single-frequency solve all run on it. Work is done in scaled variables
+z = y / scale so that coordinates of very different size count alike in the arc length.
 
-Predictor: the unit tangent, the null vector of the augmented Jacobian J_z = [dR/da dR/dw] diag(
-scale) (Eq. 24), oriented to keep the direction of the previous one, so the path turns at folds
+Predictor: the unit tangent, the null vector of the augmented Jacobian J_z = dR/dy diag(scale)
+(Eq. 24), oriented to keep the direction of the previous one, so the path turns at folds
 without any special treatment. At the start it comes from a QR factorisation of J_z'; along the
 branch from the bordered system [J_z; t_prev] t = [0; 1], the same null vector at the cost of one
-LU (QR again if that system is singular). Corrector: Newton on the bordered
-system [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent).
+LU (QR again if that system is singular). Corrector: Newton on the bordered system
+[R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent), which
+passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose corrector of the former
+homotopy follower did the same job; on the homotopy of every test case this one needs no more
+evaluations, so one corrector stays.)
 
 Step control: a step is rejected and retried shorter when the corrector fails, when it moved the
 point far from the prediction, or when the tangent turned by more than ``max_angle``; an accepted
@@ -18,93 +24,49 @@ step is grown or shrunk so that the corrector needs about ``target_corrections``
 tangent turns by about half of ``max_angle``. Narrow overhangs (folds close together in w) turn the
 tangent quickly, so the angle criterion shortens the step there before the path can jump across.
 A point is recorded only when its residual is within ``tol``.
+
+Events: test functions evaluated at every point (the fold test, the parameter component of the
+tangent, is built in); a sign change between two points is located by regula falsi along the
+branch, every trial point corrected onto it. Branch switching (:func:`branch_from`) starts a
+branch from a point and a direction, for example a special point and its critical eigenvector.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import scipy.linalg
 
-from formulation.errors import InputError, check_int, check_positive
+from .newton import newton
+from .problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED,
+                      ContinuationOptions, ContinuationPoint, ContinuationProblem,
+                      ContinuationResult, Event, LocatedEvent, Stop)
 
-Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+__all__ = ["PseudoArclength", "continuation", "branch_from", "fold_event",
+           "ContinuationOptions", "ContinuationPoint", "ContinuationProblem",
+           "ContinuationResult", "Event", "LocatedEvent", "Stop"]
 
-
-@dataclass(frozen=True)
-class ContinuationOptions:
-    """Step sizes are in the scaled arc length (scaled coefficients and w / w_scale).
-
-    tol : max |R| (as returned by the evaluator, which should scale it) of a recorded point.
-    max_angle : largest accepted turn of the tangent between two points (rad).
-    max_displacement : largest accepted corrector move, relative to the step.
-    corner_step : steps this short are accepted whatever the tangent's turn. The AFT residual
-        of an exact clearance is only piecewise smooth (a kink wherever a time sample crosses a
-        transition), so its solution path has corners where the tangent jumps however short the
-        step; without this the step would shrink to nothing there.
-    """
-
-    step: float = 0.01
-    min_step: float = 1e-7
-    max_step: float = 0.1
-    tol: float = 1e-10
-    max_corrections: int = 8
-    target_corrections: int = 3
-    max_angle: float = 0.25
-    max_displacement: float = 0.5
-    corner_step: float = 1e-5
-    growth: float = 2.0
-    max_points: int = 5000
-
-    def __post_init__(self) -> None:
-        for name in ("step", "min_step", "max_step", "tol", "max_angle", "max_displacement",
-                     "corner_step"):
-            check_positive(name, getattr(self, name))
-        check_int("max_corrections", self.max_corrections, 1)
-        check_int("target_corrections", self.target_corrections, 1)
-        check_int("max_points", self.max_points, 2)
-        if not self.min_step <= self.step <= self.max_step:
-            raise InputError(f"need min_step <= step <= max_step (got {self.min_step:g}, "
-                             f"{self.step:g}, {self.max_step:g})")
-        if self.growth <= 1.0:
-            raise InputError(f"growth must be > 1 (got {self.growth:g})")
+Monitor = Callable[[ContinuationPoint], Any]
 
 
-@dataclass
-class ContinuationPoint:
-    """A converged point y = (a, w), its unit tangent in scaled variables, and how it was got."""
+class PseudoArclength:
+    """The algorithm on one problem: build once, follow as many branches as needed."""
 
-    y: np.ndarray
-    tangent: np.ndarray
-    corrections: int
-    residual: float
-    arclength: float
-    jacobian: np.ndarray | None = None  # [dR/da, dR/dw] (unscaled y) at the point
-
-    @property
-    def w(self) -> float:
-        return float(self.y[-1])
-
-
-class Continuation:
-    """Follow one branch of R(y) = 0. Build once per residual, call :meth:`follow` per branch."""
-
-    def __init__(self, evaluate: Evaluate, scale: np.ndarray,
+    def __init__(self, problem: ContinuationProblem,
                  options: ContinuationOptions = ContinuationOptions()) -> None:
-        self.evaluate = evaluate
-        self.scale = np.asarray(scale, dtype=float)
-        if np.any(~np.isfinite(self.scale)) or np.any(self.scale <= 0):
-            raise InputError("continuation scales must be finite and > 0")
+        self.problem = problem
+        self.scale = problem.scale
         self.options = options
         self.evaluations = 0
         self.message = ""
+        self.status = ""
+        self.bound: tuple[int, float] | None = None
 
     # -- building blocks --------------------------------------------------------------------
     def _eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.evaluations += 1
-        r, J = self.evaluate(z * self.scale)
+        r, J = self.problem.evaluate(z * self.scale)
         return np.asarray(r, dtype=float).ravel(), np.asarray(J, dtype=float) * self.scale
 
     @staticmethod
@@ -134,77 +96,72 @@ class Continuation:
     def correct(self, z_pred: np.ndarray, normal: np.ndarray
                 ) -> tuple[np.ndarray, int, float, np.ndarray] | None:
         """Newton on [R(z); normal . (z - z_pred)] = 0; (z, iterations, |R|, J_z) or None."""
-        o = self.options
-        z = z_pred.copy()
-        for k in range(o.max_corrections + 1):
+        def bordered(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             r, Jz = self._eval(z)
-            norm = float(np.max(np.abs(r))) if r.size else 0.0
-            if not np.isfinite(norm):
-                return None
-            if norm <= o.tol:
-                return z, k, norm, Jz
-            if k == o.max_corrections:
-                break
-            B = np.vstack([Jz, normal])
-            rhs = np.append(-r, -normal @ (z - z_pred))
-            try:
-                dz = np.linalg.solve(B, rhs)
-            except np.linalg.LinAlgError:
-                return None
-            z = z + dz
-        return None
+            return np.append(r, normal @ (z - z_pred)), np.vstack([Jz, normal])
 
-    def correct_at_w(self, y: np.ndarray) -> tuple[np.ndarray, int, float] | None:
-        """Newton in a at the fixed w of ``y`` (start and landing points)."""
-        o = self.options
-        z = np.asarray(y, float) / self.scale
-        for k in range(o.max_corrections + 4):
+        # the hyperplane row is linear and holds from the start: |R| alone decides
+        it = newton(bordered, z_pred, self.options.tol, self.options.max_corrections,
+                    norm_rows=-1)
+        if not it.converged:
+            return None
+        return it.x, it.iterations, it.norm, it.jacobian[:-1]
+
+    def correct_fixed(self, y: np.ndarray, index: int | None = None
+                      ) -> tuple[np.ndarray, int, float] | None:
+        """Newton in the other unknowns with coordinate ``index`` (default: the parameter) held
+        at its value in ``y`` (the start and landing points); (y, iterations, |R|) or None."""
+        j = self.problem.parameter if index is None else index % self.problem.size
+        keep = np.arange(self.problem.size) != j
+        z0 = np.asarray(y, float) / self.scale
+
+        def fixed(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            z = z0.copy()
+            z[keep] = x
             r, Jz = self._eval(z)
-            norm = float(np.max(np.abs(r)))
-            if not np.isfinite(norm):
-                return None
-            if norm <= o.tol:
-                return z * self.scale, k, norm
-            try:
-                dz = np.linalg.solve(Jz[:, :-1], -r)
-            except np.linalg.LinAlgError:
-                dz = np.linalg.lstsq(Jz[:, :-1], -r, rcond=None)[0]
-            z[:-1] += dz
-        return None
+            return r, Jz[:, keep]
 
-    # -- the branch -------------------------------------------------------------------------
-    def follow(self, y0: np.ndarray, w_min: float, w_max: float, direction: float = 1.0,
-               tangent: np.ndarray | None = None, step: float | None = None
-               ) -> Iterator[ContinuationPoint]:
-        """Yield the points of the branch through the solution ``y0`` until w leaves
-        [w_min, w_max] (the last point lands on the bound), the step falls below ``min_step``, or
-        ``max_points`` are recorded; :attr:`message` then says which.
+        it = newton(fixed, z0[keep], self.options.tol, self.options.max_corrections + 3,
+                    lstsq=True)
+        if not it.converged:
+            return None
+        z = z0.copy()
+        z[keep] = it.x
+        return z * self.scale, it.iterations, it.norm
+
+    # -- one branch -------------------------------------------------------------------------
+    def follow(self, y0: np.ndarray, direction: float = 1.0, tangent: np.ndarray | None = None,
+               step: float | None = None) -> Iterator[ContinuationPoint]:
+        """Yield the points of the branch through the solution ``y0`` until a coordinate leaves
+        its bounds (the last point lands on the bound), the step falls below ``min_step``, or
+        ``max_points`` are recorded; :attr:`status` and :attr:`message` then say which.
 
         The start tangent is oriented along ``tangent`` (scaled, e.g. a bifurcating direction) if
-        given, else so that w moves with the sign of ``direction``. The caller may stop
-        the iteration at any point.
+        given, else so that the parameter moves with the sign of ``direction``. The caller may
+        stop the iteration at any point.
         """
-        o = self.options
-        if not w_min < w_max:
-            raise InputError(f"need w_min < w_max (got {w_min:g}, {w_max:g})")
+        o, pb = self.options, self.problem
+        jp = pb.parameter
+        self.status, self.message, self.bound = "", "", None
         y0 = np.asarray(y0, dtype=float)
         r0, Jz0 = self._eval(y0 / self.scale)
-        if float(np.max(np.abs(r0))) > o.tol:
-            raise InputError(f"the start point is not a solution (|R| = "
-                             f"{float(np.max(np.abs(r0))):.3g} > tol {o.tol:g})")
+        norm0 = float(np.max(np.abs(r0))) if r0.size else 0.0
+        if not norm0 <= o.tol:
+            self.status = BAD_START
+            self.message = f"the start point is not a solution (|R| = {norm0:.3g} > tol {o.tol:g})"
+            return
         if tangent is None:
             t = self._null_vector(Jz0, None)
-            if t[-1] * direction < 0:
+            if t[jp] * direction < 0:
                 t = -t
         else:
             t = self._null_vector(Jz0, np.asarray(tangent, float))
         z = y0 / self.scale
         s = 0.0
         count = 1
-        yield ContinuationPoint(y0.copy(), t.copy(), 0, float(np.max(np.abs(r0))), s,
-                                Jz0 / self.scale)
+        yield ContinuationPoint(y0.copy(), t.copy(), 0, norm0, s, Jz0 / self.scale)
         h = o.step if step is None else float(step)
-        zmin, zmax = w_min / self.scale[-1], w_max / self.scale[-1]
+        box = {j: (lo / self.scale[j], hi / self.scale[j]) for j, (lo, hi) in pb.bounds.items()}
         while count < o.max_points:
             pred = z + h * t
             trial = self.correct(pred, t)
@@ -222,26 +179,30 @@ class Continuation:
                     reason = f"corrector moved {moved:.3g} steps"
             if reason:
                 if h <= o.min_step:
-                    self.message = f"step at its minimum {o.min_step:g} at w = " \
-                                   f"{z[-1] * self.scale[-1]:.8g} ({reason})"
+                    self.status = MIN_STEP
+                    self.message = f"step at its minimum {o.min_step:g} at {pb.name(jp)} = " \
+                                   f"{z[jp] * self.scale[jp]:.8g} ({reason})"
                     return
                 h = max(o.min_step, 0.5 * h)
                 continue
-            if not zmin <= z_new[-1] <= zmax:  # crossed a bound: land on it and stop
-                bound = zmin if z_new[-1] < zmin else zmax
-                frac = (bound - z[-1]) / (z_new[-1] - z[-1])
+            crossed = _first_crossing(z, z_new, box)
+            if crossed is not None:  # crossed a bound: land on it and stop
+                j, bound, frac = crossed
                 guess = (z + frac * (z_new - z)) * self.scale
-                guess[-1] = bound * self.scale[-1]
-                landed = self.correct_at_w(guess)
+                guess[j] = bound * self.scale[j]
+                landed = self.correct_fixed(guess, j)
                 if landed is not None:
                     y_end, k_end, norm_end = landed
                     t_end = self.tangent(y_end, t)
                     s += float(np.linalg.norm(y_end / self.scale - z))
                     yield ContinuationPoint(y_end, t_end, k_end, norm_end, s)
-                    self.message = f"reached w = {bound * self.scale[-1]:.8g}"
+                    self.status, self.bound = REACHED_BOUND, (j, bound * self.scale[j])
+                    self.message = f"reached {pb.name(j)} = {bound * self.scale[j]:.8g}"
                     return
                 if h <= o.min_step:
-                    self.message = f"could not land on w = {bound * self.scale[-1]:.8g}"
+                    self.status = MIN_STEP
+                    self.message = f"could not land on {pb.name(j)} = " \
+                                   f"{bound * self.scale[j]:.8g}"
                     return
                 h = max(o.min_step, 0.5 * h)
                 continue
@@ -252,6 +213,7 @@ class Continuation:
             factor = min(o.growth, np.sqrt(o.target_corrections / max(k, 1)),
                          0.5 * o.max_angle / max(angle, 1e-12))
             h = float(np.clip(h * max(factor, 0.5), o.min_step, o.max_step))
+        self.status = MAX_POINTS
         self.message = f"stopped after {count} points (max_points)"
 
     def locate(self, a: ContinuationPoint, b: ContinuationPoint,
@@ -292,3 +254,116 @@ class Continuation:
                     g_hi *= 0.5
                 side = 1
         return best
+
+    # -- a branch with events ---------------------------------------------------------------
+    def run(self, y0: np.ndarray, *, direction: float = 1.0, tangent: np.ndarray | None = None,
+            step: float | None = None, monitor: Monitor | None = None,
+            events: Sequence[Event] = (), stop: Callable[[ContinuationResult], Stop | None]
+            | None = None, callback: Callable[[ContinuationResult], None] | None = None
+            ) -> ContinuationResult:
+        """Follow one branch (as :meth:`follow`) and return it as a result.
+
+        monitor : computed at every recorded point and at every trial point of an event that
+            uses it, stored as ``point.data`` (e.g. Floquet multipliers).
+        events : test functions; each sign change between consecutive points is located and
+            confirmed (:class:`Event`), in the order given.
+        stop : called with the result after each point and its events; a :class:`Stop` ends
+            the branch (status STOPPED).
+        callback : called with the result after each point (progress).
+        """
+        result = ContinuationResult()
+        evals0 = self.evaluations
+        previous: list[float] | None = None
+        points = result.points
+        for cp in self.follow(y0, direction, tangent, step):
+            if monitor is not None:
+                cp.data = monitor(cp)
+            points.append(cp)
+            if len(points) > 2:
+                points[-3].jacobian = None  # only the last two are needed (memory on chains)
+            values = [float(ev.test(cp)) for ev in events]
+            if previous is not None:
+                for ev, g_a, g_b in zip(events, previous, values):
+                    if g_a * g_b < 0:
+                        self._event(result, ev, points[-2], cp, g_a, g_b, monitor)
+            previous = values
+            halt = stop(result) if stop is not None else None
+            if halt is not None:
+                if halt.drop:
+                    points.pop()
+                result.status, result.message = STOPPED, halt.message
+                break
+            if callback is not None:
+                callback(result)
+        else:
+            result.status, result.message = self.status, self.message
+            result.bound = self.bound
+        result.evaluations = self.evaluations - evals0
+        return result
+
+    def _event(self, result: ContinuationResult, ev: Event, a: ContinuationPoint,
+               b: ContinuationPoint, g_a: float, g_b: float, monitor: Monitor | None) -> None:
+        def test(pt: ContinuationPoint) -> float:
+            if ev.uses_data and monitor is not None:
+                pt.data = monitor(pt)
+            return float(ev.test(pt))
+
+        found = self.locate(a, b, test, g_a, g_b)
+        located = found is not None
+        if found is None:
+            found = a if abs(g_a) < abs(g_b) else b
+        if found.data is None and monitor is not None:
+            found.data = monitor(found)
+        detail = ""
+        if ev.confirm is not None:
+            verdict, count = ev.confirm(found)
+            if verdict is None:
+                if count:
+                    result.unconfirmed[ev.name] = result.unconfirmed.get(ev.name, 0) + 1
+                return
+            detail = verdict
+        result.events.append(LocatedEvent(ev.name, len(result.points) - 2, found, located,
+                                          detail))
+
+
+def _first_crossing(z: np.ndarray, z_new: np.ndarray,
+                    box: dict[int, tuple[float, float]]) -> tuple[int, float, float] | None:
+    """The first bound that the step z -> z_new crosses: (coordinate, bound, fraction)."""
+    best = None
+    for j, (lo, hi) in box.items():
+        if lo <= z_new[j] <= hi:
+            continue
+        bound = lo if z_new[j] < lo else hi
+        frac = (bound - z[j]) / (z_new[j] - z[j])
+        if best is None or frac < best[2]:
+            best = (j, bound, frac)
+    return best
+
+
+def fold_event(problem: ContinuationProblem, name: str = "fold") -> Event:
+    """Turning points in the continued parameter: its tangent component changes sign."""
+    j = problem.parameter
+    return Event(name, lambda pt: float(pt.tangent[j]), uses_data=False)
+
+
+def continuation(problem: ContinuationProblem, y0: np.ndarray,
+                 options: ContinuationOptions = ContinuationOptions(), **kw: Any
+                 ) -> ContinuationResult:
+    """Follow the branch of ``problem`` through the solution ``y0``: the one-call form of
+    :meth:`PseudoArclength.run` (same keywords)."""
+    return PseudoArclength(problem, options).run(y0, **kw)
+
+
+def branch_from(algorithm: PseudoArclength, y: np.ndarray, direction: np.ndarray,
+                step: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Branch switching: the first point of a new branch from the point ``y`` (a special point
+    of a result, possibly re-embedded by the caller) a scaled step along ``direction``
+    (unscaled, e.g. the critical eigenvector), corrected on the hyperplane normal to it.
+    Returns (y1, scaled unit direction) for :meth:`PseudoArclength.run`'s ``tangent``, or None
+    if the corrector failed."""
+    t = np.asarray(direction, dtype=float) / algorithm.scale
+    t = t / np.linalg.norm(t)
+    trial = algorithm.correct(np.asarray(y, float) / algorithm.scale + step * t, t)
+    if trial is None:
+        return None
+    return trial[0] * algorithm.scale, t

@@ -21,6 +21,7 @@ are cached by what changes their structure.
 from __future__ import annotations
 
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Sequence
@@ -133,6 +134,16 @@ class HarmonicBalance:
                            ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
 
     @cached_property
+    def RJ_direction(self) -> ca.Function:
+        """(a, w, p, dp) -> R, dR/da, dR/dp dp: the Jacobian along one direction of the
+        parameters (a curve in a model parameter), one forward derivative instead of the whole
+        dR/dp of :attr:`RJp`."""
+        a, w, p, R, J_a, _ = self._sensitivity_terms
+        dp = ca.MX.sym("dp", p.shape[0])
+        return ca.Function("RJ_direction", [a, w, p, dp], [R, J_a, ca.jtimes(R, p, dp)],
+                           ["a", "w", "p", "dp"], ["R", "dR_da", "dR_dp_dp"])
+
+    @cached_property
     def hill(self) -> ca.Function:
         """(a, w, p) -> Delta0, Delta1, Delta2: the Hill matrices of Eqs. (25)-(27), built on
         first use by symbolic linearisation.
@@ -243,7 +254,16 @@ class HarmonicBalance:
         return np.asarray(a, dtype=float).reshape(self.ndof, self.settings.size)
 
 
-_CACHE: dict[tuple, HarmonicBalance] = {}
+#: residuals kept per process, least recently used dropped first: a sweep over many model
+#: structures must not grow without bound (each holds compiled graphs of a few MB)
+CACHE_SIZE = 16
+_CACHE: "OrderedDict[tuple, HarmonicBalance]" = OrderedDict()
+
+
+def residual_key(model: Model, settings: HBSettings) -> tuple:
+    """What identifies a residual's Functions: the model's structure, its parameter names and
+    the settings (parameter values are inputs)."""
+    return (model.structure_key(), model.ndof, tuple(model.parameters()), settings)
 
 
 def build_residual(model: Model, settings: HBSettings = HBSettings()) -> HarmonicBalance:
@@ -253,8 +273,13 @@ def build_residual(model: Model, settings: HBSettings = HBSettings()) -> Harmoni
     parameter names and the settings; parameter values are inputs, so changing b or alpha
     reuses the same Functions.
     """
-    key = (model.structure_key(), model.ndof, tuple(model.parameters()), settings)
+    key = residual_key(model, settings)
     hb = _CACHE.get(key)
     if hb is None:
         hb = _CACHE[key] = HarmonicBalance(model, settings)
+        hb.key = key
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    else:
+        _CACHE.move_to_end(key)
     return hb

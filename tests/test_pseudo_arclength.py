@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from continuation.pseudo_arclength import Continuation, ContinuationOptions
+from continuation.problem import BAD_START, MAX_POINTS, REACHED_BOUND, STOPPED, Event, Stop
+from continuation.pseudo_arclength import (ContinuationOptions, ContinuationProblem,
+                                           PseudoArclength, branch_from, continuation,
+                                           fold_event)
 from formulation.errors import InputError
 
 FOLD_A = 1.0 / math.sqrt(3.0)
@@ -33,9 +36,14 @@ def real_roots(w: float) -> np.ndarray:
     return np.sort(r[np.abs(r.imag) < 1e-12].real)
 
 
+def problem(evaluate, w_min, w_max, scale=(1.0, 1.0)):
+    return ContinuationProblem(evaluate, np.array(scale, float), bounds={-1: (w_min, w_max)},
+                               names={-1: "w"})
+
+
 def run(evaluate, y0, w_min, w_max, scale=(1.0, 1.0), options=ContinuationOptions(), **kw):
-    cont = Continuation(evaluate, np.array(scale, float), options)
-    return cont, list(cont.follow(np.array(y0, float), w_min, w_max, **kw))
+    cont = PseudoArclength(problem(evaluate, w_min, w_max, scale), options)
+    return cont, list(cont.follow(np.array(y0, float), **kw))
 
 
 def sign_changes(values) -> list[int]:
@@ -47,7 +55,7 @@ def sign_changes(values) -> list[int]:
 def test_s_curve_passes_both_folds_and_locates_them():
     a0 = real_roots(0.5)[0]  # the only solution at w = 0.5, on the lower branch
     cont, pts = run(s_curve(), [a0, 0.5], 0.5, 1.5)
-    w = np.array([p.w for p in pts])
+    w = np.array([p.y[-1] for p in pts])
     a = np.array([p.y[0] for p in pts])
     assert cont.message == "reached w = 1.5"
     assert w[-1] == 1.5 and abs(a[-1] - real_roots(1.5)[-1]) < 1e-10  # the upper branch
@@ -68,7 +76,7 @@ def test_s_curve_passes_both_folds_and_locates_them():
     for i, (a_f, w_f) in zip(folds, expected):
         found = cont.locate(pts[i], pts[i + 1], lambda pt: float(pt.tangent[-1]), tw[i], tw[i + 1])
         assert found is not None
-        assert abs(found.y[0] - a_f) < 1e-8 and abs(found.w - w_f) < 1e-8, (found.y, a_f, w_f)
+        assert abs(found.y[0] - a_f) < 1e-8 and abs(found.y[-1] - w_f) < 1e-8, (found.y, a_f, w_f)
         assert s_residual(found.y) <= tol
 
 
@@ -82,7 +90,7 @@ def test_locate_refuses_an_interval_without_a_sign_change():
 def test_runs_downwards_with_direction_minus_one():
     a0 = real_roots(1.5)[-1]  # upper branch at w = 1.5
     cont, pts = run(s_curve(), [a0, 1.5], 0.5, 1.5, direction=-1.0)
-    w = np.array([p.w for p in pts])
+    w = np.array([p.y[-1] for p in pts])
     assert cont.message == "reached w = 0.5" and w[-1] == 0.5
     assert abs(pts[-1].y[0] - real_roots(0.5)[0]) < 1e-10
     assert np.diff(w)[0] < 0 and len(sign_changes([p.tangent[-1] for p in pts])) == 2
@@ -94,14 +102,16 @@ def test_bounds_are_respected_and_landed_on():
     1.385 > 1.2, so the run lands on w = 1.2 still on the lower branch."""
     a0 = real_roots(0.9)[0]
     cont, pts = run(s_curve(), [a0, 0.9], 0.8, 1.2)
-    w = np.array([p.w for p in pts])
+    w = np.array([p.y[-1] for p in pts])
     assert cont.message == "reached w = 1.2" and w[-1] == 1.2
     assert np.all((w >= 0.8) & (w <= 1.2)) and np.all(np.diff(w) > 0)
     assert abs(pts[-1].y[0] - real_roots(1.2)[0]) < 1e-10
-    with pytest.raises(InputError, match="w_min < w_max"):
-        next(Continuation(s_curve(), np.ones(2)).follow(np.array([a0, 0.9]), 1.0, 1.0))
-    with pytest.raises(InputError, match="not a solution"):
-        next(Continuation(s_curve(), np.ones(2)).follow(np.array([a0 + 0.1, 0.9]), 0.5, 1.5))
+    with pytest.raises(InputError, match="lower < upper bound for w"):
+        problem(s_curve(), 1.0, 1.0)
+    # a start that is not a solution is a result to read, not an exception
+    bad = continuation(problem(s_curve(), 0.5, 1.5), np.array([a0 + 0.1, 0.9]))
+    assert bad.status == BAD_START and "not a solution" in bad.message and not bad.success
+    assert bad.points == []
 
 
 def circle(y):
@@ -115,7 +125,7 @@ def test_closed_curve_stops_on_max_points():
     assert len(pts) == 150 and "max_points" in cont.message
     assert all(abs(circle(p.y)[0][0]) <= options.tol for p in pts)
     # it went round: w passed both extremes 0.5 and 1.5
-    w = np.array([p.w for p in pts])
+    w = np.array([p.y[-1] for p in pts])
     assert w.max() > 1.5 - 1e-3 and w.min() < 0.5 + 1e-3
 
 
@@ -147,7 +157,7 @@ def test_bad_options_raise_input_error(kwargs, message):
 @pytest.mark.parametrize("scale", [[0.0, 1.0], [1.0, -1.0], [np.inf, 1.0]])
 def test_bad_scales_raise_input_error(scale):
     with pytest.raises(InputError, match="scales"):
-        Continuation(s_curve(), np.array(scale))
+        ContinuationProblem(s_curve(), np.array(scale))
 
 
 def test_scaling_makes_the_path_independent_of_units():
@@ -183,3 +193,73 @@ def test_every_point_is_on_the_curve_property(shift, stretch):
     assert abs(pts[-1].y[0] - end) < 1e-9
     assert all(abs(evaluate(p.y)[0][0]) <= ContinuationOptions().tol for p in pts)
     assert len(sign_changes([p.tangent[-1] for p in pts])) == 2
+
+
+def test_run_locates_folds_as_events_and_reports_a_result():
+    """The driver: the built-in fold event located on both folds of the S, as results."""
+    a0 = real_roots(0.5)[0]
+    res = continuation(problem(s_curve(), 0.5, 1.5), np.array([a0, 0.5]))
+    assert res.status == REACHED_BOUND and res.success and res.bound == (1, 1.5)
+    pb = problem(s_curve(), 0.5, 1.5)
+    res = continuation(pb, np.array([a0, 0.5]), events=[fold_event(pb)])
+    assert [e.name for e in res.events] == ["fold", "fold"]
+    expected = [(-FOLD_A, 1.0 + FOLD_W), (FOLD_A, 1.0 - FOLD_W)]
+    for ev, (a_f, w_f) in zip(res.events, expected):
+        assert ev.located and abs(ev.point.y[0] - a_f) < 1e-8 and abs(ev.point.y[1] - w_f) < 1e-8
+        assert res.points[ev.index].y[1] <= w_f + 1e-12 or res.points[ev.index].y[1] >= w_f - 1e-12
+
+
+def test_monitor_events_confirm_and_stop():
+    """A user test function on monitored data (a crossing of a = 0), a confirm that drops
+    it, and a stop condition that ends the branch (status STOPPED, last point dropped)."""
+    a0 = real_roots(0.5)[0]
+    pb = problem(s_curve(), 0.5, 1.5)
+    crossing = Event("a=0", lambda pt: pt.data, uses_data=True)
+    res = continuation(pb, np.array([a0, 0.5]), monitor=lambda pt: float(pt.y[0]),
+                       events=[crossing])
+    assert len(res.events) == 1 and abs(res.events[0].point.y[0]) < 1e-8
+    assert abs(res.events[0].point.y[1] - 1.0) < 1e-8  # a = 0 lies at w = 1 on the S
+    dropped = Event("a=0", lambda pt: pt.data, confirm=lambda pt: (None, True))
+    res = continuation(pb, np.array([a0, 0.5]), monitor=lambda pt: float(pt.y[0]),
+                       events=[dropped])
+    assert res.events == [] and res.unconfirmed == {"a=0": 1}
+    res = continuation(pb, np.array([a0, 0.5]),
+                       stop=lambda r: Stop("past a = -0.5", drop=True)
+                       if r.points[-1].y[0] > -0.5 else None)
+    assert res.status == STOPPED and res.message == "past a = -0.5"
+    assert all(p.y[0] <= -0.5 for p in res.points)
+
+
+def test_bounds_on_another_coordinate_and_the_lens():
+    """The continued parameter is a (index 0), w is bounded too: the run ends where w leaves
+    [0.5, 1.2], landing on it with a free; the fold event is the tangent's a-component."""
+    a0 = real_roots(0.5)[0]
+    pb = ContinuationProblem(s_curve(), np.ones(2), parameter=0,
+                             bounds={0: (-3.0, 3.0), 1: (0.5, 1.2)}, names={0: "a", 1: "w"})
+    res = continuation(pb, np.array([a0, 0.5]), events=[fold_event(pb)])
+    assert res.status == REACHED_BOUND and res.message == "reached w = 1.2"
+    assert res.points[-1].y[1] == 1.2 and abs(res.points[-1].y[0] - real_roots(1.2)[0]) < 1e-10
+    assert np.all(np.diff([p.y[0] for p in res.points]) > 0)  # a rises: no turn in a
+    assert res.events == []
+
+
+def test_branch_from_a_point_along_a_direction():
+    """Two lines crossing at (0, 0): R = a (a - w). From the crossing along (1, 1) the corrector
+    lands on the line a = w; along (0, 1) on a = 0."""
+    def evaluate(y):
+        a, w = y
+        return np.array([a * (a - w)]), np.array([[2 * a - w, -a]])
+    engine = PseudoArclength(ContinuationProblem(evaluate, np.ones(2), bounds={1: (-1, 1)}))
+    y1, t = branch_from(engine, np.zeros(2), np.array([1.0, 1.0]), 0.1)
+    assert abs(y1[0] - y1[1]) < 1e-10 and y1[0] > 0 and abs(np.linalg.norm(t) - 1) < 1e-15
+    y2, _ = branch_from(engine, np.zeros(2), np.array([0.0, 1.0]), 0.1)
+    assert abs(y2[0]) < 1e-10 and y2[1] > 0
+    res = engine.run(y1, tangent=t)
+    assert res.status == REACHED_BOUND and res.points[-1].y[1] == 1.0
+    assert all(abs(p.y[0] - p.y[1]) < 1e-9 for p in res.points)
+
+
+def test_max_points_status():
+    res = continuation(problem(circle, 0.2, 1.8), np.array([0.5, 1.0]),
+                       ContinuationOptions(max_points=40))
+    assert res.status == MAX_POINTS and len(res.points) == 40 and not res.success
