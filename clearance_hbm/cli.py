@@ -1,5 +1,6 @@
 """Command line: ``clearance-hbm frf`` (frequency-response curves with stability and
 sub-harmonic branches), ``curve`` (the same in any model parameter at a fixed frequency),
+``locus`` (folds, period doublings, Neimark-Sacker points continued in a second parameter),
 ``validate`` (re-check a saved curve by shooting), ``point`` (harmonic
 balance at one frequency) and ``simulate`` (time integration at one frequency).
 
@@ -138,6 +139,22 @@ def build_parser() -> argparse.ArgumentParser:
     curve.add_argument("--omega-unit", choices=("dimensionless", "rad/s"),
                        default="dimensionless")
     _curve_options(curve)
+    loc = sub.add_parser("locus", help="loci of folds, period doublings or Neimark-Sacker "
+                         "points in (omega, NAME): each special point of the frequency response "
+                         "continued in a second parameter, exactly on the bifurcation")
+    loc.add_argument("kind", choices=("fold", "period-doubling", "neimark-sacker"))
+    _model_options(loc)
+    loc.add_argument("--vary", required=True, metavar="NAME", help="the second parameter")
+    loc.add_argument("--from", dest="start", type=_finite, required=True, metavar="A",
+                     help="one end of its range (the range must hold the model's value)")
+    loc.add_argument("--to", dest="end", type=_finite, required=True, metavar="B",
+                     help="the other end")
+    loc.add_argument("--omega-start", type=_finite, default=None,
+                     help=f"frequency range of the loci (default {FRF_RANGE[0]})")
+    loc.add_argument("--omega-end", type=_finite, default=None,
+                     help=f"(default {FRF_RANGE[1]})")
+    loc.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
+    _curve_options(loc)
     val = sub.add_parser("validate", help="re-check a saved frf result by shooting: HBM vs "
                          "time-domain max/min/mean and Hill vs monodromy stability")
     val.add_argument("result_dir", help="directory written by clearance-hbm frf --out")
@@ -483,6 +500,51 @@ def run_curve(args: argparse.Namespace) -> int:
     return _report_curve(args, response)
 
 
+def run_locus(args: argparse.Namespace) -> int:
+    from clearance_hbm.loci import LocusOptions, locus, save_loci
+    from clearance_hbm.problem import ParameterLens
+
+    model = model_from_args(args, FRF_CASE)
+    settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
+    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
+    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
+    for name, v in (("omega-start", start), ("omega-end", end)):
+        if v <= 0:
+            raise InputError(f"{name} must be > 0 (got {v:g})")
+    lens = ParameterLens.of(model, args.vary)  # bad names and ranges fail before any work
+    for v in (args.start, args.end):
+        lens.model_at(model, v)
+    scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
+    options = LocusOptions(frf=_frf_options(args))
+    progress = _progress_printer(args, "locus")
+    result = _computed(lambda: locus(model, args.kind, args.vary, args.start, args.end,
+                                     start * scale, end * scale, settings, options, progress))
+    files = save_loci(result, args.out)
+    w_r = result.reference_frequency
+    summary = {"message": result.message,
+               "loci": [{"index": lc.index, "start_Omega": lc.start.omega / w_r,
+                         "points": len(lc.points), "success": lc.success,
+                         "messages": lc.messages} for lc in result.loci],
+               "codimension_two": [{"kind": e.kind, "locus": e.locus, "Omega": e.omega / w_r,
+                                    args.vary: e.parameter, "detail": e.detail}
+                                   for e in result.events],
+               "skipped": result.skipped, "files": [str(f) for f in files]}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(result.message)
+        for lc in summary["loci"]:
+            print(f"  locus {lc['index']} from Omega {lc['start_Omega']:.6f}: {lc['points']} "
+                  f"points; " + "; ".join(lc["messages"]))
+        for e in summary["codimension_two"]:
+            print(f"  {e['kind']:<22} locus {e['locus']}  {args.vary} {e[args.vary]:.6g}  "
+                  f"Omega {e['Omega']:.6f}  {e['detail']}")
+        for s in result.skipped:
+            print(f"  skipped: {s}")
+        print("written: " + ", ".join(summary["files"]))
+    return 0 if all(lc.success for lc in result.loci) else 1
+
+
 def run_validate(args: argparse.Namespace) -> int:
     from clearance_hbm.results_io import load_response
     from clearance_hbm.validate import format_table, validate_response
@@ -528,7 +590,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
-                "curve": run_curve, "validate": run_validate,
+                "curve": run_curve, "locus": run_locus, "validate": run_validate,
                 "study": run_study_command}[args.command](args)
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)

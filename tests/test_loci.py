@@ -1,0 +1,108 @@
+"""Loci of folds and period doublings in two parameters (clearance_hbm.loci, ``clearance-hbm
+locus``), checked against independent computations: folds located on separate frequency
+responses at the locus's parameter values, frequency responses on both sides of a cusp, and
+shooting's monodromy on period-doubling loci."""
+
+import json
+
+import numpy as np
+import pytest
+
+from clearance_hbm.cli import main
+from clearance_hbm.frf import FRFOptions, frequency_response
+from clearance_hbm.loci import locus, save_loci
+from clearance_hbm.point import solve_point
+from formulation import cases
+from formulation.residual import HBSettings
+from simulation.shooting import shoot
+
+
+@pytest.fixture(scope="module")
+def fold_loci():
+    """Case 2's primary resonance (folds at Omega 0.754 and 0.874 at F_p = 0.03) continued in
+    F_p down to 0.005: one locus through both folds, with a cusp."""
+    return locus(cases.case2(), "fold", "Fp", 0.005, 0.03, 0.6, 1.0)
+
+
+@pytest.fixture(scope="module")
+def pd_loci():
+    """Fig. 12's case (doublings at Omega 1.115 and 1.732 at alpha = 0.25) in alpha to 0."""
+    return locus(cases.get_case("fig12"), "period-doubling", "alpha", 0.0, 0.25, 1.0, 2.6)
+
+
+def _folds(model, lo=0.6, hi=1.0):
+    r = frequency_response(model, lo, hi, options=FRFOptions(stability=False))
+    return sorted(sp.omega for sp in r.special_points if sp.kind == "fold")
+
+
+def test_fold_locus_equals_folds_of_independent_responses(fold_loci):
+    assert len(fold_loci.loci) == 1 and len(fold_loci.skipped) == 1  # both folds, one locus
+    lc = fold_loci.loci[0]
+    assert lc.success
+    for fp in (0.012, 0.02, 0.025):
+        on_locus = sorted(p.omega for p in lc.at(fp))
+        model = cases.case2().with_parameters(Tp=fp)
+        independent = _folds(model)
+        assert len(on_locus) == 2 and len(independent) == 2, (fp, on_locus, independent)
+        assert np.max(np.abs(np.array(on_locus) - independent)) < 1e-6, (on_locus, independent)
+
+
+def test_cusp_reported_and_folds_on_each_side(fold_loci):
+    cusps = [e for e in fold_loci.events if e.kind == "cusp"]
+    assert len(cusps) == 1
+    fp = cusps[0].parameter
+    assert 0.005 < fp < 0.012
+    assert len(_folds(cases.case2().with_parameters(Tp=fp * 1.1))) == 2
+    assert len(_folds(cases.case2().with_parameters(Tp=fp * 0.9))) == 0
+
+
+def test_period_doubling_locus_closes_and_has_multiplier_minus_one(pd_loci):
+    """The two doublings lie on one locus that turns at the alpha where the sub-harmonic
+    region closes; shooting at three of its points finds a multiplier at -1."""
+    assert len(pd_loci.loci) == 1
+    lc = pd_loci.loci[0]
+    ends = [e for e in pd_loci.events if e.kind == "doubling_interval_end"]
+    assert len(ends) == 1 and 0.05 < ends[0].parameter < 0.2
+    alphas = [p.parameter for p in lc.points]
+    assert min(alphas) == pytest.approx(ends[0].parameter, abs=1e-6)
+    pick = [lc.points[i] for i in (len(lc.points) // 5, len(lc.points) // 2,
+                                   4 * len(lc.points) // 5)]
+    for pt in pick:
+        model = cases.get_case("fig12").with_parameters(alpha=pt.parameter)
+        sol = solve_point(model, pt.omega, HBSettings(12, 256), initial=pt.coefficients.ravel())
+        r = shoot(model, pt.omega, sol.state(0.0))
+        assert r.converged
+        assert np.min(np.abs(r.multipliers + 1.0)) < 1e-3, (pt.parameter, pt.omega,
+                                                              r.multipliers)
+
+
+def test_saved_loci(pd_loci, tmp_path):
+    files = save_loci(pd_loci, tmp_path)
+    assert [f.name for f in files] == ["loci.csv", "loci.json", "loci.png"]
+    header = (tmp_path / "loci.csv").read_text().splitlines()[0].split(",")
+    assert header[:8] == ["locus", "kind", "omega", "Omega", "alpha", "max", "min", "mean"]
+    meta = json.loads((tmp_path / "loci.json").read_text())
+    assert {e["kind"] for e in meta["codimension_two"]} >= {"doubling_interval_end"}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["fold", "--case", "fig14", "--set", "alpha=1", "--vary", "Fp", "--from", "0.005",
+      "--to", "0.02", "--omega-start", "0.6", "--omega-end", "1.2"], "no fold point"),
+    (["fold", "--case", "fig14", "--vary", "beta", "--from", "0", "--to", "1"],
+     "unknown parameter 'beta'"),
+    (["fold", "--case", "fig14", "--vary", "alpha", "--from", "-0.1", "--to", "0.3"],
+     "alpha = -0.1 is outside"),
+    (["period-doubling", "--case", "fig14", "--vary", "b", "--from", "0", "--to", "0.3"],
+     "b = 0 is outside"),
+    (["neimark-sacker", "--case", "fig14", "--vary", "alpha", "--from", "0.1", "--to", "0.3"],
+     "ndof >= 2"),
+    (["fold", "--case", "fig14", "--vary", "alpha", "--from", "0.3", "--to", "0.5"],
+     "must hold the model's own value"),
+])
+def test_locus_bad_input_one_line_exit_2(argv, message, tmp_path, capsys):
+    out = tmp_path / "o"
+    code = main(["locus", *argv, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    assert len([ln for ln in err.strip().splitlines() if not ln.startswith("note:")]) == 1
+    assert not out.exists()
