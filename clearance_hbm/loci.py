@@ -66,7 +66,7 @@ class LocusPoint:
     omega: float
     parameter: float
     coefficients: np.ndarray
-    test: float  # the bordered test function (0 on the bifurcation up to the tolerance)
+    residual: float  # max |G| of the defining system (harmonic balance and test function)
 
 
 @dataclass
@@ -107,7 +107,7 @@ class Locus:
             system.start(y[:nvar], float(y[nvar]), float(mu))
             fixed = self.engine.correct_fixed(y, nvar + 1)
             if fixed is not None:
-                out.append(_point(system, fixed[0], nvar))
+                out.append(_point(system, fixed[0], nvar, fixed[2]))
         return out
 
 
@@ -243,7 +243,7 @@ def _follow(system, sp: SpecialPoint, settings: HBSettings, index: int, lens: Pa
             lc.events.append(CodimTwo(RANGE_EXIT, index, float(last.y[jw]), float(last.y[jmu]),
                                       f"left the range at {problem.name(j)} = {v:.8g}"))
     for direction, res in halves:
-        pts = [_point(system, cp.y, nvar) for cp in res.points]
+        pts = [_point(system, cp.y, nvar, cp.residual) for cp in res.points]
         if direction < 0:
             lc.points = pts[::-1] + lc.points
         else:
@@ -251,10 +251,9 @@ def _follow(system, sp: SpecialPoint, settings: HBSettings, index: int, lens: Pa
     return lc
 
 
-def _point(system, y: np.ndarray, nvar: int) -> LocusPoint:
+def _point(system, y: np.ndarray, nvar: int, residual: float) -> LocusPoint:
     coeffs = np.asarray(y[:nvar], float).reshape(system.model.ndof, -1).copy()
-    g = float(abs(system.critical(y, multipliers=False).g))
-    return LocusPoint(float(y[nvar]), float(y[nvar + 1]), coeffs, g)
+    return LocusPoint(float(y[nvar]), float(y[nvar + 1]), coeffs, residual)
 
 
 def _passes(lc: Locus, sp: SpecialPoint, settings: HBSettings, mu0: float) -> bool:
@@ -273,8 +272,8 @@ def _passes(lc: Locus, sp: SpecialPoint, settings: HBSettings, mu0: float) -> bo
 
 def locus_table(result: LocusResult) -> tuple[list[str], list[list[Any]]]:
     """Rows of loci.csv: locus, kind, omega, Omega, <NAME>, max, min, mean (of the critical
-    solution's primary response), test."""
-    header = ["locus", "kind", "omega", "Omega", result.vary, "max", "min", "mean", "test"]
+    solution's primary response), residual (max |G| of the defining system)."""
+    header = ["locus", "kind", "omega", "Omega", result.vary, "max", "min", "mean", "residual"]
     rows = []
     lens = ParameterLens.of(result.model, result.vary)
     w_r = result.reference_frequency
@@ -283,7 +282,7 @@ def locus_table(result: LocusResult) -> tuple[list[str], list[list[Any]]]:
             model = lens.model_at(result.model, pt.parameter)
             s = HBMSolution(model, lc.settings, pt.omega, pt.coefficients, True, 0, 0.0).summary()
             rows.append([lc.index, lc.kind, pt.omega, pt.omega / w_r, pt.parameter, s.max,
-                         s.min, s.mean, pt.test])
+                         s.min, s.mean, pt.residual])
     return header, rows
 
 

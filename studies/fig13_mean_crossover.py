@@ -214,8 +214,47 @@ def one_alpha(study: runner.Study, alpha: float, span: tuple[float, float], H: i
     return row, cross, checks, response
 
 
+def subharmonic_region(study: runner.Study, H: int) -> None:
+    """Where sub-harmonics exist over alpha: the period-doubling locus of the alpha = 0.25
+    curve continued in (alpha, Omega) down to alpha = 0 (its turning point in alpha is where
+    the period-doubling interval, and so the period-2 region, closes)."""
+    from clearance_hbm.frf import FRFOptions
+    from clearance_hbm.loci import LocusOptions, locus, plot_loci
+    from formulation.residual import HBSettings
+
+    result = locus(cases.fig12(0.25), "period-doubling", "alpha", 0.0, 0.25, 1.0, 2.6,
+                   HBSettings(H, max(256, 20 * (2 * H + 1))),
+                   LocusOptions(frf=FRFOptions(branch_switching=False)))
+    fig, ax = figures.figure(1, 1, size=(6.5, 4.5))
+    ax = ax[0] if isinstance(ax, (list, tuple, np.ndarray)) else ax
+    plot_loci(result, None, ax=ax)
+    for alpha in ALPHAS:
+        ax.axvline(alpha, color="0.6", lw=0.8, ls=":")
+    ax.set_title("Fig. 13 case: period-doubling locus (boundary of the period-2 region)",
+                 fontsize=10)
+    study.save_figure(fig, "fig13_subharmonic_region.png")
+    pts = [p for lc in result.loci for p in lc.points]
+    study.write_csv("fig13_subharmonic_region.csv", {
+        "alpha": [p.parameter for p in pts], "Omega": [p.omega for p in pts],
+        "locus": [lc.index for lc in result.loci for _ in lc.points]})
+    ends = [e for e in result.events if e.kind == "doubling_interval_end"]
+    closes = min((e.parameter for e in ends), default=float("nan"))
+    study.report("subharmonic_region_closes_at_alpha", closes, "alpha below which the "
+                 "period-doubling locus (the period-2 region's boundary) has no point")
+    if ends:
+        study.report("subharmonic_region_closes_at_Omega", ends[0].omega,
+                     "Omega where the two doublings meet")
+    study.report("subharmonic_region_loci", [lc.messages for lc in result.loci],
+                 "how each locus ended")
+    study.note(f"Period-doubling locus (n_max = {H}): the doublings of the alpha = 0.25 curve "
+               f"at Omega {', '.join(f'{lc.start.omega:.4g}' for lc in result.loci)} lie on one "
+               f"locus that closes at alpha = {closes:.4g}; below it no period doubling, hence "
+               "no period-2 branch, exists in Omega 1.0-2.6 (the paper: none at alpha = 0).")
+
+
 def run(study: runner.Study) -> None:
     span, H = ((0.6, 2.0), 4) if study.quick else ((0.25, 2.0), 12)
+    subharmonic_region(study, H)
     fig, axes = figures.figure(3, 1, size=(7.5, 9.0))
     rows, all_cross, all_checks, tables = [], [], [], []
     for alpha, ax in zip(ALPHAS, axes):

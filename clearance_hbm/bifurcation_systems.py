@@ -1,0 +1,660 @@
+"""Minimally augmented defining systems of bifurcations of the harmonic-balance residual, for
+continuing a fold or a period doubling in two parameters: the excitation frequency w and one
+model parameter mu.
+
+Each system is a map G(y) = 0 of n equations in n + 1 unknowns y = [a, w, mu] (a the
+harmonic-balance coefficients, nvar of them), whose solution curve is the locus of the
+bifurcation in the (w, mu) plane; a pseudo-arclength engine follows it with :meth:`evaluate`
+(G and its exact Jacobian dG/dy, n x (n + 1)) and calls :meth:`refresh` after each accepted
+point. The equations are
+
+    R(a, w, p(mu)) / s = 0          (the harmonic balance, Eq. 16; s a fixed force scale)
+    g(a, w, mu) = 0                 (a matrix A(a, w, mu) is singular)
+
+with g the bordered test function of :mod:`continuation.bordered` (Govaerts 2000, Ch. 4): for
+borders b, c, [[A, b], [c', 0]] [v; g] = [0; 1]; g = 0 exactly where A is singular, and its
+derivative along every unknown z is g_z = -w' A_z v, w the adjoint solution. The second parameter
+enters affinely, p(mu) = p_base + (mu - mu_base) dp.
+
+- :class:`FoldSystem`: A = dR/da / s, the Jacobian of Eq. (17) (with the kink-corrected AFT map
+  of :mod:`formulation.aft`). Singular at a turning point of the frequency response: a real
+  Floquet multiplier +1, Hill's Delta0 (Eq. 27 at lambda = 0) singular.
+- :class:`PeriodDoublingSystem`: a period-q branch written in harmonics of w/(2q) (2H harmonics,
+  2N samples, :func:`clearance_hbm.frf.embed`) is an exact solution of the period-2q residual,
+  whose Jacobian at the embedded point is block diagonal between the even harmonics (the
+  period-q Jacobian itself) and the odd harmonics of w/(2q) (the samples of the doubled period
+  repeat the original ones, so the tangent stiffness has period T_q, and a T_q-periodic function
+  times an odd harmonic has odd harmonics only). A = the odd block / s: it is singular where a
+  perturbation of period 2 T_q that changes sign over T_q, e^(i nu t/2) p(t), solves the
+  variational equation (Eq. 26): a Floquet multiplier -1.
+- :class:`NeimarkSackerSystem` (multi-DOF): A = P(i theta) / s, Hill's pencil of Eq. (27),
+  P(lambda) = Delta0 + lambda Delta1 + lambda^2 Delta2, singular for a Floquet exponent
+  lambda = i theta on the imaginary axis (a complex pair of multipliers on the unit circle),
+  with a complex bordering; theta is an extra unknown and g gives two real equations.
+
+Exact Jacobians. The rows of R come from the residual's own Functions (R, dR/da, dR/dw;
+dR/dp dp = CasADi's forward derivative along dp). The row of g needs the second-derivative term
+w' (dA/dz) v for every unknown z: it is CasADi's reverse-mode gradient of the scalar bilinear
+form u' A(a, w, p) v at fixed vectors u, v (one sweep for all of a, w and p), built from the MX
+expression of A. For the exact clearance, A contains the hand-written derivative of the
+kink-corrected AFT map (:func:`formulation.aft.harmonic_map`); CasADi differentiates that
+expression as written, so the result is the exact derivative of the A that the residual uses --
+where it is defined. A is continuous, but its derivative jumps where a transition crossing
+passes a time sample, or a sample passes a transition (the tangent-stiffness slope of Eq. (20)
+is piecewise constant in a; the kink correction's terms carry the crossings' motion between
+samples). So dG/dy is exact piecewise, with jumps on a set of measure zero in y; Newton and
+pseudo-arclength steps that straddle one behave like a semismooth Newton method. The
+uncorrected rule (kink_correction=False) has a second derivative that is zero in a almost
+everywhere: its fold system is well defined but has the wrong Jacobian row in a, and is not
+recommended.
+
+Functions are built once per structure (kind, settings, model structure_key, parameter names),
+not per model instance, and reused for every parameter value.
+
+References: Kim, Rook & Singh, J. Sound Vib. 281 (2005) 965-993 (Eq. 16 residual, Eq. 17
+Jacobian, Eqs. 25-27 Hill's method); W. Govaerts, Numerical Methods for Bifurcations of
+Dynamical Equilibria, SIAM 2000; Yu. A. Kuznetsov, Elements of Applied Bifurcation Theory,
+Springer 2004, Ch. 10.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from continuation.bordered import BorderedSolution, Borders
+from continuation.floquet import FloquetResult, floquet
+from formulation import fourier
+from formulation.equations import Model, numeric_equations
+from formulation.errors import InputError
+from formulation.residual import HarmonicBalance, HBSettings, build_residual
+
+
+# -- CasADi Functions, one set per structure --------------------------------------------------
+_FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
+#: build time (s) of each entry of _FUNCTIONS, for the benchmarks
+BUILD_TIMES: dict[tuple, float] = {}
+
+
+def _key(kind: str, model: Model, *settings: HBSettings) -> tuple:
+    """What the built Functions depend on: the residual's structure (as build_residual keys
+    it) and the kind of system; never the model instance or its parameter values."""
+    return (kind, model.structure_key(), model.ndof, tuple(model.parameters())) + settings
+
+
+def _mu_direction(hb: HarmonicBalance) -> ca.Function:
+    """(a, w, p, dp) -> dR/dp dp, CasADi's forward derivative of R along dp (one direction,
+    not the whole dR/dp)."""
+    a, w, p, _, _, _ = hb._sensitivity_terms
+    dp = ca.MX.sym("dp", p.shape[0])
+    R = hb._expression(hb._equations, a, w, 1.0, jacobians=False)[0]
+    return ca.Function("R_mu", [a, w, p, dp], [ca.jtimes(R, p, dp)],
+                       ["a", "w", "p", "dp"], ["R_mu"])
+
+
+def _bilinear_gradient(a: ca.MX, w: ca.MX, p: ca.MX, A: ca.MX, name: str) -> ca.Function:
+    """(a, w, p, u, v) -> gradients in a, w, p of the bilinear form u' A(a, w, p) v.
+
+    Reverse mode: the gradient of a scalar costs one sweep whatever the number of unknowns,
+    where jacobian(A v, a) costs one direction per coefficient (measured 7.3 ms against
+    3.0 ms for the fold at H = 12, N = 256, sdof); u' (dA/dz) v is all that g_z needs."""
+    u = ca.MX.sym("u", A.shape[0])
+    v = ca.MX.sym("v", A.shape[1])
+    phi = ca.dot(u, ca.mtimes(A, v))
+    return ca.Function(name, [a, w, p, u, v],
+                       [ca.gradient(phi, a), ca.gradient(phi, w), ca.gradient(phi, p)],
+                       ["a", "w", "p", "u", "v"], ["d_a", "d_w", "d_p"])
+
+
+def fold_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
+    """Functions of :class:`FoldSystem` (cached per structure): ``R_mu`` and ``second``,
+    (a, w, p, u, v) -> the gradients of u' dR/da v in a, w and p (unscaled)."""
+    key = _key("fold", model, settings)
+    if key not in _FUNCTIONS:
+        t0 = time.perf_counter()
+        hb = build_residual(model, settings)
+        a, w, p, _, _, _ = hb._sensitivity_terms
+        # a fresh expression of dR/da (not the lam-call in hb.RJ): the same graph, one level
+        # of Function calls less to differentiate through (1.4 ms against 2.4 ms per gradient
+        # at H = 12, N = 256)
+        J_a = hb._expression(hb._equations, a, w, 1.0)[1]
+        _FUNCTIONS[key] = {"R_mu": _mu_direction(hb),
+                           "second": _bilinear_gradient(a, w, p, J_a, "fold_second")}
+        BUILD_TIMES[key] = time.perf_counter() - t0
+    return _FUNCTIONS[key]
+
+
+def doubled_settings(settings: HBSettings) -> HBSettings:
+    """The period-2q discretisation that holds a period-q solution exactly: 2H harmonics of
+    w/(2q) and 2N samples per doubled period (as frf.py's branch switching uses)."""
+    return replace(settings, harmonics=2 * settings.harmonics, samples=2 * settings.samples,
+                   subharmonic=2 * settings.subharmonic)
+
+
+def embedding_matrix(ndof: int, harmonics: int) -> np.ndarray:
+    """E (ndof (4H+1) x ndof (2H+1)): the coefficients of base frequency nu re-written in
+    harmonics of nu/2 (harmonic k -> 2k), the matrix of :func:`clearance_hbm.frf.embed`."""
+    size, size2 = fourier.size(harmonics), fourier.size(2 * harmonics)
+    E = np.zeros((ndof * size2, ndof * size))
+    for d in range(ndof):
+        E[d * size2, d * size] = 1.0
+        for k in range(1, harmonics + 1):
+            E[d * size2 + 4 * k - 1, d * size + 2 * k - 1] = 1.0
+            E[d * size2 + 4 * k, d * size + 2 * k] = 1.0
+    return E
+
+
+def odd_indices(ndof: int, harmonics2: int) -> np.ndarray:
+    """Indices of the odd-harmonic coefficients (c_k, s_k, k odd) in a coefficient vector of
+    ``harmonics2`` harmonics per degree of freedom (the doubled discretisation)."""
+    size2 = fourier.size(harmonics2)
+    k = np.arange(1, harmonics2 + 1, 2)
+    per_dof = np.sort(np.concatenate([2 * k - 1, 2 * k]))
+    return np.concatenate([d * size2 + per_dof for d in range(ndof)])
+
+
+def even_indices(ndof: int, harmonics2: int) -> np.ndarray:
+    """The complement of :func:`odd_indices`: c0 and the even harmonics (the embedded ones)."""
+    mask = np.ones(ndof * fourier.size(harmonics2), dtype=bool)
+    mask[odd_indices(ndof, harmonics2)] = False
+    return np.flatnonzero(mask)
+
+
+def period_doubling_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
+    """Functions of :class:`PeriodDoublingSystem` (cached per structure), all of the period-q
+    coefficients a: ``odd`` (a, w, p) -> the odd block of dR2/da2 at (E a, w, p), unscaled;
+    ``second`` (a, w, p, u, v) -> gradients of u' odd(a, w, p) v in a, w, p."""
+    st2 = doubled_settings(settings)
+    key = _key("period_doubling", model, settings, st2)
+    if key not in _FUNCTIONS:
+        t0 = time.perf_counter()
+        hb, hb2 = build_residual(model, settings), build_residual(model, st2)
+        _, w, p, _, _, _ = hb2._sensitivity_terms  # p of hb2's equations
+        a = ca.MX.sym("a", hb.nvar)
+        E = ca.sparsify(ca.DM(embedding_matrix(model.ndof, settings.harmonics)))
+        J2 = hb2._expression(hb2._equations, ca.mtimes(E, a), w, 1.0)[1]
+        odd = [int(i) for i in odd_indices(model.ndof, st2.harmonics)]
+        A = J2[odd, odd]
+        _FUNCTIONS[key] = {
+            "odd": ca.Function("pd_odd_block", [a, w, p], [ca.densify(A)], ["a", "w", "p"],
+                               ["A"]),
+            "second": _bilinear_gradient(a, w, p, A, "pd_second"),
+            "R_mu": fold_functions(model, settings)["R_mu"],
+        }
+        BUILD_TIMES[key] = time.perf_counter() - t0
+    return _FUNCTIONS[key]
+
+
+def hill_pencil_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
+    """Functions of :class:`NeimarkSackerSystem` (cached per structure): ``hill`` (a, w, p) ->
+    Delta0, Delta1, Delta2 (Eq. 27), and ``second`` (a, w, p, theta, U, V) -> gradients in a, w,
+    p of [Re, Im] of w^H P(i theta) v for U = [Re w, Im w], V = [Re v, Im v].
+
+    Delta1 = 2 nu M kron Xi + C kron I and Delta2 = M kron I are written out here (the
+    lambda- and lambda^2-coefficients of the residual with nu Xi replaced by nu Xi + lambda I,
+    as in HarmonicBalance.hill, which the tests compare them with), so that their derivatives
+    in w and p are plain products instead of derivatives of derivatives."""
+    key = _key("neimark_sacker", model, settings)
+    if key not in _FUNCTIONS:
+        t0 = time.perf_counter()
+        hb = build_residual(model, settings)
+        a, w, p, _, _, _ = hb._sensitivity_terms
+        eq = hb._equations
+        H, q = settings.harmonics, settings.subharmonic
+        nu = w / q
+        I = ca.DM.eye(settings.size)
+        D0 = hb._expression(eq, a, w, 1.0)[1]
+        D1 = 2.0 * nu * ca.kron(eq.M, ca.DM(fourier.derivative(H))) + ca.kron(eq.C, I)
+        D2 = ca.kron(eq.M, I)
+        theta = ca.MX.sym("theta")
+        n = hb.nvar
+        U, V = ca.MX.sym("U", n, 2), ca.MX.sym("V", n, 2)
+        Q = D0 - theta**2 * D2      # real part of P(i theta)
+        T = theta * D1              # imaginary part
+        wr, wi, vr, vi = U[:, 0], U[:, 1], V[:, 0], V[:, 1]
+
+        def form(x: ca.MX, Mx: ca.MX, y: ca.MX) -> ca.MX:
+            return ca.dot(x, ca.mtimes(Mx, y))
+
+        # w^H (Q + i T) v with w = wr + i wi, v = vr + i vi
+        re = form(wr, Q, vr) + form(wi, Q, vi) - form(wr, T, vi) + form(wi, T, vr)
+        im = form(wr, Q, vi) - form(wi, Q, vr) + form(wr, T, vr) + form(wi, T, vi)
+        phi = ca.vertcat(re, im)
+        _FUNCTIONS[key] = {
+            "hill": ca.Function("hill_pencil", [a, w, p], [D0, ca.densify(D1), ca.densify(D2)],
+                                ["a", "w", "p"], ["Delta0", "Delta1", "Delta2"]),
+            "linear": ca.Function("hill_pencil_linear", [w, p], [ca.densify(D1), ca.densify(D2)],
+                                  ["w", "p"], ["Delta1", "Delta2"]),
+            "second": ca.Function("ns_second", [a, w, p, theta, U, V],
+                                  [ca.jacobian(phi, a), ca.jacobian(phi, w),
+                                   ca.jacobian(phi, p)],
+                                  ["a", "w", "p", "theta", "U", "V"], ["d_a", "d_w", "d_p"]),
+            "R_mu": fold_functions(model, settings)["R_mu"],
+        }
+        BUILD_TIMES[key] = time.perf_counter() - t0
+    return _FUNCTIONS[key]
+
+
+# -- the systems -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Critical:
+    """What is critical at a point of a bifurcation system: the bordered test function ``g``,
+    the right null-vector approximation ``vector`` (unit 2-norm; for the period doubling in the
+    odd harmonics of w/(2q), for Neimark-Sacker complex), and, if computed, the critical
+    Floquet multiplier(s) from Hill's method at the period-q solution and all of them."""
+
+    g: float | complex
+    vector: np.ndarray
+    multiplier: complex | None = None
+    multipliers: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    """Result of :meth:`BifurcationSystem.solve`: the point, Newton steps, max |G|."""
+
+    y: np.ndarray
+    iterations: int
+    residual: float
+    converged: bool
+
+
+class BifurcationSystem:
+    """Common part: unknowns y = [a (nvar), w, mu] (+ extra unknowns of a subclass), equations
+    [R / s; test function(s)], R the harmonic-balance residual at p(mu) = p_base +
+    (mu - mu_base) dp with the residual scale s fixed at p_base.
+
+    Parameters
+    ----------
+    model, settings : the model (its parameter values are p_base) and the discretisation.
+    parameter : name of the model parameter that is mu (dp its unit vector, mu_base its value),
+        or None with ``dp`` (and ``mu_base``, default 0) for any affine direction.
+    """
+
+    kind = ""
+    #: number of unknowns after a, w, mu and of test-function equations
+    extra_unknowns = 0
+    test_equations = 1
+
+    def __init__(self, model: Model, settings: HBSettings = HBSettings(),
+                 parameter: str | None = None, dp: Sequence[float] | None = None,
+                 mu_base: float | None = None) -> None:
+        self.model, self.settings = model, settings
+        self.hb = hb = build_residual(model, settings)
+        self.nvar = hb.nvar
+        self.p_base = hb.parameter_vector(model)
+        names = hb.parameter_names
+        if (parameter is None) == (dp is None):
+            raise InputError("give either parameter (a name among "
+                             f"{', '.join(names)}) or dp (a direction in parameter space)")
+        if parameter is not None:
+            if parameter not in names:
+                raise InputError(f"parameter must be one of {', '.join(names)} "
+                                 f"(got {parameter!r})")
+            dp_vec = np.zeros(len(names))
+            dp_vec[names.index(parameter)] = 1.0
+            base = float(self.p_base[names.index(parameter)]) if mu_base is None \
+                else float(mu_base)
+            if mu_base is not None and base != float(self.p_base[names.index(parameter)]):
+                raise InputError("mu_base must be the model's own value of the parameter")
+        else:
+            dp_vec = np.asarray(dp, dtype=float).ravel()
+            if dp_vec.shape != (len(names),) or not np.all(np.isfinite(dp_vec)):
+                raise InputError(f"dp must be {len(names)} finite numbers (the parameters "
+                                 f"{', '.join(names)})")
+            base = 0.0 if mu_base is None else float(mu_base)
+        self.parameter, self.dp, self.mu_base = parameter, dp_vec, base
+        # fixed once, from p_base, so that G does not change its scale along the curve
+        self.s = hb.residual_scale(self.p_base)
+        eq = numeric_equations(model)
+        self._damping_trace = float(np.trace(np.linalg.solve(eq.M, eq.C)))
+        self.borders: Borders | None = None
+        #: s_min / s_max of A where start() took the borders (how singular A was there)
+        self.start_singularity = float("nan")
+        self._last: tuple[bytes, BorderedSolution] | None = None
+        self.evaluations = 0
+
+    # -- sizes and parameters ----------------------------------------------------------------
+    @property
+    def size(self) -> int:
+        """n, the number of equations (y has n + 1 entries)."""
+        return self.nvar + self.test_equations
+
+    def p(self, mu: float) -> np.ndarray:
+        return self.p_base + (float(mu) - self.mu_base) * self.dp
+
+    def model_at(self, mu: float) -> Model:
+        """The model with p(mu) (only for a named parameter)."""
+        if self.parameter is None:
+            raise InputError("model_at needs a named parameter")
+        return self.model.with_parameters(**{self.parameter: float(mu)})
+
+    def split(self, y: np.ndarray) -> tuple[np.ndarray, float, float]:
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.size + 1,):
+            raise InputError(f"y must have {self.size + 1} entries (got {y.shape})")
+        return y[:self.nvar], float(y[self.nvar]), float(y[self.nvar + 1])
+
+    # -- to be provided by subclasses ----------------------------------------------------------
+    def matrix(self, y: np.ndarray) -> np.ndarray:
+        """A at y (scaled by 1/s), the matrix that is singular on the bifurcation."""
+        raise NotImplementedError
+
+    def _borders_solution(self, y: np.ndarray, A: np.ndarray | None = None
+                          ) -> BorderedSolution:
+        if self.borders is None:
+            raise InputError("no borders yet: call start(a, w, mu) at a located point first")
+        sol = self.borders.solve(self.matrix(y) if A is None else A)
+        self._last = (np.asarray(y, float).tobytes(), sol)
+        return sol
+
+    # -- common API ---------------------------------------------------------------------------
+    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """G(y) (n) and its exact Jacobian dG/dy (n x (n + 1))."""
+        raise NotImplementedError
+
+    def _residual_rows(self, a: np.ndarray, w: float, p: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """R / s, its Jacobian rows [dR/da, dR/dw, dR/dp dp] / s, and dR/da (unscaled)."""
+        r, J_a, J_w = self.hb.RJ(a, w, p)
+        J_a = J_a.full()
+        R_mu = self._functions["R_mu"](a, w, p, self.dp).full().ravel()
+        J = np.empty((self.nvar, self.size + 1))
+        J[:, :self.nvar] = J_a / self.s
+        J[:, self.nvar] = J_w.full().ravel() / self.s
+        J[:, self.nvar + 1] = R_mu / self.s
+        if self.extra_unknowns:
+            J[:, self.nvar + 2:] = 0.0  # R does not depend on the extra unknowns
+        return r.full().ravel() / self.s, J, J_a
+
+    def start(self, a: np.ndarray, w: float, mu: float | None = None) -> np.ndarray:
+        """y0 = [a, w, mu] at a located special point (mu defaults to mu_base), and initial
+        borders from the SVD of A there (b, c = the left and right singular vectors of its
+        smallest singular value; Borders.from_svd)."""
+        mu = self.mu_base if mu is None else float(mu)
+        y0 = np.concatenate([np.asarray(a, float).ravel(), [float(w), mu]])
+        self.split(y0)
+        self.borders, self.start_singularity = Borders.from_svd(self.matrix(y0))
+        self._last = None
+        return y0
+
+    def refresh(self, y: np.ndarray) -> None:
+        """Borders from the normalised null vectors v, w at y (an accepted point)."""
+        y = np.asarray(y, dtype=float)
+        if self._last is not None and self._last[0] == y.tobytes():
+            sol = self._last[1]
+        else:
+            sol = self._borders_solution(y)
+        self.borders.refresh(sol)
+        self._last = None
+
+    def critical(self, y: np.ndarray, multipliers: bool = True) -> Critical:
+        """g, the null vector and (``multipliers``) Hill's Floquet multipliers at y."""
+        sol = self._borders_solution(np.asarray(y, float))
+        vec = sol.v / np.linalg.norm(sol.v)
+        if not multipliers:
+            return Critical(sol.g, vec)
+        f = self.floquet(y)
+        return Critical(sol.g, vec, self._critical_multiplier(f), f.multipliers)
+
+    def floquet(self, y: np.ndarray) -> FloquetResult:
+        """Floquet multipliers (Hill's method, Eq. 27) of the period-q solution at y."""
+        a, w, mu = self.split(y)
+        D0, D1, D2 = (m.full() for m in self.hb.hill(a, w, self.p(mu)))
+        return floquet(D0, D1, D2, self.model.ndof, self.settings.harmonics,
+                       w / self.settings.subharmonic, self._damping_trace)
+
+    def _critical_multiplier(self, f: FloquetResult) -> complex:
+        raise NotImplementedError
+
+    def scale(self, y: np.ndarray) -> np.ndarray:
+        """Suggested scales of the unknowns for a continuation in scaled variables: per degree
+        of freedom the largest coefficient (not below 1e-3 of the largest clearance or of the
+        largest coefficient, as frf.py scales its curves), w_r for w, max(|mu|, 1e-3) for mu,
+        w_r for theta (an angular frequency)."""
+        a, w, mu = self.split(y)
+        eq = numeric_equations(self.model)
+        b = max([max(c.b_plus, c.b_minus) for c in eq.couplings] or [1.0])
+        size = np.abs(self.hb.coefficients(a)).max(axis=1)
+        xs = np.maximum(size, max(1e-3 * b, 1e-3 * float(size.max())))
+        wr = self.model.reference_frequency()
+        extra = np.full(self.extra_unknowns, wr)
+        return np.concatenate([np.repeat(xs, self.settings.size), [wr, max(abs(mu), 1e-3)],
+                               extra])
+
+    def solve(self, y0: np.ndarray, fix_mu: bool = True, tol: float = 1e-11,
+              max_iter: int = 25) -> NewtonResult:
+        """Newton on G = 0 with mu fixed (the mu column dropped: a square system in a, w and
+        the extra unknowns), borders fixed during the iteration and refreshed at the end.
+        ``fix_mu=False`` is not a square system and is refused (use a continuation)."""
+        if not fix_mu:
+            raise InputError("solve() fixes mu; a free mu needs a continuation")
+        y = np.array(y0, dtype=float)
+        keep = np.r_[0:self.nvar + 1, self.nvar + 2:self.size + 1]
+        residual = np.inf
+        for k in range(max_iter + 1):
+            try:
+                G, J = self.evaluate(y)
+            except np.linalg.LinAlgError:  # the bordered matrix is singular: borders lost
+                return NewtonResult(y, k, residual, False)
+            residual = float(np.max(np.abs(G)))
+            if not np.isfinite(residual):
+                break
+            if residual <= tol:
+                self.refresh(y)
+                return NewtonResult(y, k, residual, True)
+            if k == max_iter:
+                break
+            try:
+                y[keep] -= np.linalg.solve(J[:, keep], G)
+            except np.linalg.LinAlgError:
+                return NewtonResult(y, k, residual, False)
+        return NewtonResult(y, k, residual, False)
+
+
+class FoldSystem(BifurcationSystem):
+    """A fold (turning point in w) of the frequency response: dR/da singular.
+
+    Unknowns y = [a, w, mu]; equations G = [R / s; g] with g the bordered test function of
+    A = dR/da / s (Eq. 17). Exact Jacobian
+
+        dG/dy = [[R_a, R_w, R_p dp] / s;  -w' (d(R_a v)/d(a, w, mu)) / s],
+
+    the second-derivative row from CasADi's reverse mode through the MX expression of R_a
+    (module docstring)."""
+
+    kind = "fold"
+
+    def __init__(self, model: Model, settings: HBSettings = HBSettings(),
+                 parameter: str | None = None, dp: Sequence[float] | None = None,
+                 mu_base: float | None = None) -> None:
+        super().__init__(model, settings, parameter, dp, mu_base)
+        self._functions = fold_functions(model, settings)
+
+    def matrix(self, y: np.ndarray) -> np.ndarray:
+        a, w, mu = self.split(y)
+        return self.hb.RJ(a, w, self.p(mu))[1].full() / self.s
+
+    def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
+                    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """u' (dA/dz) v for z = a (vector), w, p (vector), A = dR/da unscaled: the
+        second-derivative term, exposed for the tests."""
+        a, w, mu = self.split(y)
+        da, dw, dp = self._functions["second"](a, w, self.p(mu), u, v)
+        return da.full().ravel(), float(dw), dp.full().ravel()
+
+    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.evaluations += 1
+        a, w, mu = self.split(y)
+        p = self.p(mu)
+        r, J, J_a = self._residual_rows(a, w, p)
+        sol = self._borders_solution(y, J_a / self.s)
+        da, dw, dpp = self._functions["second"](a, w, p, sol.w, sol.v)
+        G = np.append(r, sol.g)
+        row = np.concatenate([da.full().ravel(), [float(dw), float(dpp.full().ravel() @ self.dp)]])
+        return G, np.vstack([J, -row / self.s])
+
+    def _critical_multiplier(self, f: FloquetResult) -> complex:
+        return complex(f.multipliers[int(np.argmin(np.abs(f.multipliers - 1.0)))])
+
+
+class PeriodDoublingSystem(BifurcationSystem):
+    """A period doubling of a period-q branch: a Floquet multiplier -1.
+
+    Unknowns y = [a (period q), w, mu]; equations G = [R / s; g], g the bordered test function
+    of A = the odd-harmonic block of dR2/da2 / s at (E a, w, p(mu)), R2 the period-2q residual
+    (2H harmonics, 2N samples) and E the embedding of :func:`embedding_matrix` (module
+    docstring). The block's null vector is the critical perturbation of period 2 T_q (the
+    direction that frf.py's branch switching steps along)."""
+
+    kind = "period_doubling"
+
+    def __init__(self, model: Model, settings: HBSettings = HBSettings(),
+                 parameter: str | None = None, dp: Sequence[float] | None = None,
+                 mu_base: float | None = None) -> None:
+        super().__init__(model, settings, parameter, dp, mu_base)
+        self.settings2 = doubled_settings(settings)
+        self._functions = period_doubling_functions(model, settings)
+
+    def matrix(self, y: np.ndarray) -> np.ndarray:
+        a, w, mu = self.split(y)
+        return self._functions["odd"](a, w, self.p(mu)).full() / self.s
+
+    def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
+                    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """u' (dA/dz) v for z = a (period-q coefficients), w, p; A the unscaled odd block."""
+        a, w, mu = self.split(y)
+        da, dw, dp = self._functions["second"](a, w, self.p(mu), u, v)
+        return da.full().ravel(), float(dw), dp.full().ravel()
+
+    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.evaluations += 1
+        a, w, mu = self.split(y)
+        p = self.p(mu)
+        r, J, _ = self._residual_rows(a, w, p)
+        sol = self._borders_solution(y)
+        da, dw, dpp = self._functions["second"](a, w, p, sol.w, sol.v)
+        G = np.append(r, sol.g)
+        row = np.concatenate([da.full().ravel(), [float(dw), float(dpp.full().ravel() @ self.dp)]])
+        return G, np.vstack([J, -row / self.s])
+
+    def critical_direction(self, y: np.ndarray) -> np.ndarray:
+        """The critical perturbation as coefficients (ndof, 4H+1) in harmonics of w/(2q) (odd
+        harmonics only), unit max-norm: the null vector of the odd block."""
+        sol = self._borders_solution(np.asarray(y, float))
+        n2 = self.model.ndof * self.settings2.size
+        out = np.zeros(n2)
+        out[odd_indices(self.model.ndof, self.settings2.harmonics)] = sol.v
+        out = out.reshape(self.model.ndof, self.settings2.size)
+        return out / np.abs(out).max()
+
+    def _critical_multiplier(self, f: FloquetResult) -> complex:
+        return complex(f.multipliers[int(np.argmin(np.abs(f.multipliers + 1.0)))])
+
+
+class NeimarkSackerSystem(BifurcationSystem):
+    """A Neimark-Sacker point (multi-DOF): a complex pair of Floquet exponents lambda =
+    +- i theta, Hill's pencil P(i theta) = Delta0 - theta^2 Delta2 + i theta Delta1 (Eq. 27)
+    singular.
+
+    Unknowns y = [a, w, mu, theta]; equations G = [R / s; Re g; Im g], g the complex bordered
+    test function of A = P(i theta) / s. Exact Jacobian: g_z = -w^H P_z v / s, with
+    P_theta = -2 theta Delta2 + i Delta1 (numeric) and the a, w, p parts from CasADi's
+    derivative of Re/Im of the bilinear form.
+
+    theta is defined modulo nu = w/q (lambda and lambda + i j nu are the same family), so the
+    system is local: start it at a located Neimark-Sacker point with the well-centred exponent
+    (``start`` takes it from the Floquet selection if not given). theta = 0 would be a fold and
+    theta = nu/2 a period doubling; a Neimark-Sacker curve ends where it meets one of them
+    (strong resonances), and this system does not detect that.
+    """
+
+    kind = "neimark_sacker"
+    extra_unknowns = 1
+    test_equations = 2
+
+    def __init__(self, model: Model, settings: HBSettings = HBSettings(),
+                 parameter: str | None = None, dp: Sequence[float] | None = None,
+                 mu_base: float | None = None) -> None:
+        super().__init__(model, settings, parameter, dp, mu_base)
+        if model.ndof < 2:
+            raise InputError("a Neimark-Sacker point needs ndof >= 2 (one DOF has a single "
+                             "pair of multipliers whose product is exp(-C/I T) < 1)")
+        self._functions = hill_pencil_functions(model, settings)
+
+    def theta(self, y: np.ndarray) -> float:
+        return float(np.asarray(y, float)[self.nvar + 2])
+
+    def _pencil(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        a, w, mu = self.split(y)
+        D0, D1, D2 = (m.full() for m in self._functions["hill"](a, w, self.p(mu)))
+        th = self.theta(y)
+        return D0 - th**2 * D2 + 1j * th * D1, D0, D1, D2
+
+    def matrix(self, y: np.ndarray) -> np.ndarray:
+        return self._pencil(y)[0] / self.s
+
+    def start(self, a: np.ndarray, w: float, mu: float | None = None,
+              theta: float | None = None) -> np.ndarray:
+        """y0 = [a, w, mu, theta]; theta defaults to |Im| of the Floquet exponent (Hill's
+        selection, strip |Im| <= nu/2) whose multiplier is nearest the unit circle among the
+        complex ones. Borders from the SVD of P(i theta)."""
+        mu = self.mu_base if mu is None else float(mu)
+        a = np.asarray(a, float).ravel()
+        if theta is None:
+            f = self.floquet(np.concatenate([a, [float(w), mu, 0.0]]))
+            complex_ones = [i for i, e in enumerate(f.exponents) if abs(e.imag) > 1e-9]
+            if not complex_ones:
+                raise InputError("no complex Floquet exponent here: not a Neimark-Sacker point")
+            i = min(complex_ones, key=lambda i: abs(abs(f.multipliers[i]) - 1.0))
+            theta = abs(float(f.exponents[i].imag))
+        y0 = np.concatenate([a, [float(w), mu, float(theta)]])
+        self.split(y0)
+        self.borders, self.start_singularity = Borders.from_svd(self.matrix(y0))
+        self._last = None
+        return y0
+
+    def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """[Re, Im] of u^H (dP(i theta)/dz) v for z = a, w, p (unscaled), shapes (2, nvar),
+        (2,), (2, n_p); u, v complex."""
+        a, w, mu = self.split(y)
+        U = np.column_stack([u.real, u.imag])
+        V = np.column_stack([v.real, v.imag])
+        da, dw, dp = self._functions["second"](a, w, self.p(mu), self.theta(y), U, V)
+        return da.full(), dw.full().ravel(), dp.full()
+
+    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.evaluations += 1
+        y = np.asarray(y, float)
+        a, w, mu = self.split(y)
+        p = self.p(mu)
+        th = self.theta(y)
+        r, J, J_a = self._residual_rows(a, w, p)
+        D1, D2 = (m.full() for m in self._functions["linear"](w, p))
+        P = J_a - th**2 * D2 + 1j * th * D1
+        sol = self._borders_solution(y, P / self.s)
+        da, dw, dpp = self.second_term(y, sol.w, sol.v)
+        # d/dz [w^H P v] for real z; g_z = minus that / s
+        d_theta = np.vdot(sol.w, (-2.0 * th * D2 + 1j * D1) @ sol.v)
+        rows = np.zeros((2, self.size + 1))
+        rows[:, :self.nvar] = da
+        rows[:, self.nvar] = dw
+        rows[:, self.nvar + 1] = dpp @ self.dp
+        rows[:, self.nvar + 2] = [d_theta.real, d_theta.imag]
+        G = np.concatenate([r, [sol.g.real, sol.g.imag]])
+        return G, np.vstack([J, -rows / self.s])
+
+    def _critical_multiplier(self, f: FloquetResult) -> complex:
+        cands = [m for m in f.multipliers if abs(m.imag) > 1e-12] or list(f.multipliers)
+        return complex(min(cands, key=lambda m: abs(abs(m) - 1.0)))
+
+
+__all__ = ["BifurcationSystem", "FoldSystem", "PeriodDoublingSystem", "NeimarkSackerSystem",
+           "Critical", "NewtonResult", "doubled_settings", "embedding_matrix", "odd_indices",
+           "even_indices", "fold_functions", "period_doubling_functions",
+           "hill_pencil_functions", "BUILD_TIMES"]
