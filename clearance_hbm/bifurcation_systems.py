@@ -68,6 +68,7 @@ import numpy as np
 
 from continuation.bordered import BorderedSolution, Borders
 from continuation.floquet import FloquetResult, floquet
+from continuation.newton import newton
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
@@ -435,25 +436,21 @@ class BifurcationSystem:
             raise InputError("solve() fixes mu; a free mu needs a continuation")
         y = np.array(y0, dtype=float)
         keep = np.r_[0:self.nvar + 1, self.nvar + 2:self.size + 1]
-        residual = np.inf
-        for k in range(max_iter + 1):
-            try:
-                G, J = self.evaluate(y)
-            except np.linalg.LinAlgError:  # the bordered matrix is singular: borders lost
-                return NewtonResult(y, k, residual, False)
-            residual = float(np.max(np.abs(G)))
-            if not np.isfinite(residual):
-                break
-            if residual <= tol:
-                self.refresh(y)
-                return NewtonResult(y, k, residual, True)
-            if k == max_iter:
-                break
-            try:
-                y[keep] -= np.linalg.solve(J[:, keep], G)
-            except np.linalg.LinAlgError:
-                return NewtonResult(y, k, residual, False)
-        return NewtonResult(y, k, residual, False)
+
+        def fixed(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            z = y.copy()
+            z[keep] = x
+            G, J = self.evaluate(z)
+            return G, J[:, keep]
+
+        try:  # the package's one Newton loop
+            it = newton(fixed, y[keep], tol, max_iter)
+        except np.linalg.LinAlgError:  # the bordered matrix is singular: borders lost
+            return NewtonResult(y, 0, float("inf"), False)
+        y[keep] = it.x
+        if it.converged:
+            self.refresh(y)
+        return NewtonResult(y, it.iterations, it.norm, it.converged)
 
 
 class FoldSystem(BifurcationSystem):
