@@ -139,6 +139,22 @@ def build_parser() -> argparse.ArgumentParser:
     curve.add_argument("--omega-unit", choices=("dimensionless", "rad/s"),
                        default="dimensionless")
     _curve_options(curve)
+    pk = sub.add_parser("peaks", help="every resonance peak of a measure on the frequency "
+                        "response, located exactly, with its order, stability and (with "
+                        "--sensitivity) the derivatives of its value and frequency")
+    _model_options(pk)
+    pk.add_argument("--omega-start", type=_finite, default=None,
+                    help=f"start frequency (default {FRF_RANGE[0]})")
+    pk.add_argument("--omega-end", type=_finite, default=None,
+                    help=f"end frequency (default {FRF_RANGE[1]})")
+    pk.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
+    pk.add_argument("--measure", default="p2p",
+                    help="rms, p2p, max, min, max_abs, mean, harmonic:K, torque_p2p, with "
+                         "@SELECTOR for chains (e.g. p2p@clutch, rms@accel:gear); default p2p")
+    pk.add_argument("--sensitivity", default="", metavar="NAMES",
+                    help="comma-separated model parameters (e.g. b,alpha): derivatives of each "
+                         "peak's value and Omega by the adjoint")
+    _curve_options(pk)
     loc = sub.add_parser("locus", help="loci of folds, period doublings or Neimark-Sacker "
                          "points in (omega, NAME): each special point of the frequency response "
                          "continued in a second parameter, exactly on the bifurcation")
@@ -500,6 +516,63 @@ def run_curve(args: argparse.Namespace) -> int:
     return _report_curve(args, response)
 
 
+def run_peaks(args: argparse.Namespace) -> int:
+    import csv
+
+    from clearance_hbm.frf import frequency_response
+    from clearance_hbm.peaks import find_peaks, peaks_table
+    from clearance_hbm.problem import ParameterLens
+    from formulation.measures import parse_measure
+
+    model = model_from_args(args, FRF_CASE)
+    settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
+    names = [n.strip() for n in args.sensitivity.split(",") if n.strip()]
+    for name in names:
+        ParameterLens.of(model, name)
+    parse_measure(args.measure, model, settings)  # bad input before any work
+    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
+    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
+    for name, v in (("omega-start", start), ("omega-end", end)):
+        if v <= 0:
+            raise InputError(f"{name} must be > 0 (got {v:g})")
+    scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
+    options = _frf_options(args)
+    progress = _progress_printer(args, "peaks")
+    response = _computed(lambda: frequency_response(model, start * scale, end * scale,
+                                                    settings, options, progress))
+    peaks = _computed(lambda: find_peaks(response, args.measure, names))
+    from clearance_hbm.results_io import save_response
+
+    files = save_response(response, args.out)
+    header, rows = peaks_table(peaks, names)
+    csv_path = os.path.join(args.out, "peaks.csv")
+    with open(csv_path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        for row in rows:
+            writer.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
+    json_path = os.path.join(args.out, "peaks.json")
+    data = {"measure": args.measure, "message": response.message,
+            "peaks": [p.as_dict() for p in peaks], "sensitivity": names}
+    with open(json_path, "w") as fh:
+        json.dump(data, fh, indent=1)
+    files += [csv_path, json_path]
+    if args.json:
+        print(json.dumps({k: v for k, v in data.items()} | {"files": [str(f) for f in files]},
+                         indent=2, default=float))
+        return 0
+    print(f"{len(peaks)} peak(s) of {args.measure}; {response.message}")
+    for p in peaks:
+        sens = "  ".join(f"d/d{n}: value {s['value']:+.5g}, Omega {s['Omega']:+.5g}"
+                         for n, s in p.sensitivities.items())
+        stable = {True: "stable", False: "unstable", None: "?"}[p.stable]
+        print(f"  branch {p.branch} (period {p.q}) Omega {p.Omega:.6f}  {args.measure} "
+              f"{p.value:.6g}  {stable:<8} {p.order} (k = {p.k})"
+              f"{'' if p.located else '  NOT LOCATED'}  {sens}")
+    print("written: " + ", ".join(str(f) for f in files))
+    return 0 if all(p.located for p in peaks) else 1
+
+
 def run_locus(args: argparse.Namespace) -> int:
     from clearance_hbm.loci import LocusOptions, locus, save_loci
     from clearance_hbm.problem import ParameterLens
@@ -590,7 +663,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
-                "curve": run_curve, "locus": run_locus, "validate": run_validate,
+                "curve": run_curve, "locus": run_locus, "peaks": run_peaks,
+                "validate": run_validate,
                 "study": run_study_command}[args.command](args)
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)

@@ -256,19 +256,21 @@ def doubling_direction(f: FloquetResult, ndof: int, harmonics: int, samples: int
 
 def frequency_response(model: Model, omega_start: float, omega_end: float,
                        settings: HBSettings = HBSettings(), options: FRFOptions = FRFOptions(),
-                       progress: Callable[[Progress], None] | None = None) -> FrequencyResponse:
+                       progress: Callable[[Progress], None] | None = None,
+                       initial: np.ndarray | None = None) -> FrequencyResponse:
     """Periodic responses of ``model`` from ``omega_start`` to ``omega_end`` (rad/s; downwards if
     omega_end < omega_start), with stability, special points and switched branches.
 
     The first branch starts from the single-frequency solve at ``omega_start`` (the foundation's
-    default guess) with period ``settings.subharmonic`` excitation periods. ``progress`` is
+    default guess, or Newton from the coefficients ``initial`` to pick one of several coexisting
+    solutions) with period ``settings.subharmonic`` excitation periods. ``progress`` is
     called with a :class:`Progress` after every point.
     """
     for name, v in (("omega_start", omega_start), ("omega_end", omega_end)):
         _check_number(name, v, positive=True)
     if omega_start == omega_end:
         raise InputError("omega_start and omega_end must differ")
-    return curve(HBProblem(model, settings), omega_start, omega_end, options, progress)
+    return curve(HBProblem(model, settings), omega_start, omega_end, options, progress, initial)
 
 
 def parameter_curve(model: Model, name: str, start: float, end: float, omega: float,
@@ -293,21 +295,24 @@ def _check_number(name: str, v: object, positive: bool = False) -> None:
 
 
 def curve(problem: HBProblem, start: float, end: float, options: FRFOptions = FRFOptions(),
-          progress: Callable[[Progress], None] | None = None) -> FrequencyResponse:
+          progress: Callable[[Progress], None] | None = None,
+          initial: np.ndarray | None = None) -> FrequencyResponse:
     """The branches of ``problem`` (a frequency response or a parameter curve) with the
-    continued quantity from ``start`` to ``end``."""
+    continued quantity from ``start`` to ``end``; ``initial``: coefficients to start Newton
+    from at ``start`` instead of the default guesses."""
     if not isinstance(problem, HBProblem):
         raise InputError("problem must be an HBProblem")
     if not isinstance(options, FRFOptions):
         raise InputError("options must be an FRFOptions")
     if options.blas_threads is None:
-        return _curve(problem, start, end, options, progress)
+        return _curve(problem, start, end, options, progress, initial)
     with threadpool_limits(limits=options.blas_threads, user_api="blas"):
-        return _curve(problem, start, end, options, progress)
+        return _curve(problem, start, end, options, progress, initial)
 
 
 def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
-           progress: Callable[[Progress], None] | None) -> FrequencyResponse:
+           progress: Callable[[Progress], None] | None,
+           initial: np.ndarray | None) -> FrequencyResponse:
     if start == end:
         raise InputError(f"the {problem.vary} range must not be empty (start = end = {start:g})")
     model, settings, lens = problem.model, problem.settings, problem.lens
@@ -324,7 +329,7 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         options_dict = {"vary": lens.name, "omega": float(problem.omega),
                         "start": float(start), "end": float(end)}
         value_scale = max(abs(float(start)), abs(float(end)))
-    start_sol = solve_point(model0, omega0, settings, options.point)
+    start_sol = solve_point(model0, omega0, settings, options.point, initial)
     response = FrequencyResponse(model, settings, options={
         **options_dict, "stability": options.stability,
         "branch_switching": options.branch_switching, "max_period": options.max_period},

@@ -42,7 +42,6 @@ from typing import Sequence
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.signal import find_peaks
 
 from clearance_hbm.branch import Branch, FrequencyResponse
 from clearance_hbm.point import PointOptions, solve_point
@@ -162,11 +161,23 @@ class Peak:
 
 def peaks_of(branch: Branch, w_r: float = 1.0, prominence: float = PROMINENCE) -> list[Peak]:
     """The primary peak and the super-harmonic peaks of a period-1 branch (module docstring)."""
-    from scipy.signal import peak_widths
+    from scipy.signal import peak_prominences, peak_widths
+
+    from clearance_hbm.peaks import branch_peaks
 
     Om = branch.omega / w_r
     p2p = branch.column("p2p")
-    idx, props = find_peaks(p2p, prominence=prominence)
+    # the peaks located on the branch (clearance_hbm.peaks), at the branch points they were
+    # located from, kept where they stand ``prominence`` above their surroundings
+    located = {p.index: p for p in branch_peaks(branch, "p2p", w_r)}
+    cand = np.array(sorted(located), dtype=int)
+    if cand.size == 0:
+        return []
+    prom = peak_prominences(p2p, cand)
+    keep = prom[0] >= prominence
+    idx = cand[keep]
+    props = {"prominences": prom[0][keep], "left_bases": prom[1][keep],
+             "right_bases": prom[2][keep]}
     if idx.size == 0:
         return []
     _, _, left, right = peak_widths(p2p, idx, rel_height=0.5, prominence_data=(
@@ -180,7 +191,8 @@ def peaks_of(branch: Branch, w_r: float = 1.0, prominence: float = PROMINENCE) -
         # order 0: a bump of an n_max = 1 curve, which has no harmonic to attribute it to
         order = 1 if i == primary else (2 + int(np.argmax(amp[1:])) if amp.size > 1 else 0)
         ends = sorted((float(np.interp(left[j], grid, Om)), float(np.interp(right[j], grid, Om))))
-        out.append(Peak(order, int(i), float(Om[i]), float(p2p[i]), float(hi[i]), float(lo[i]),
+        out.append(Peak(order, int(i), float(located[i].Omega), float(located[i].value),
+                        float(hi[i]), float(lo[i]),
                         float(props["prominences"][j]), (ends[1], ends[0]),
                         int(branch.stable[i]),
                         (int(math.floor(left[j])), int(math.ceil(right[j])))))

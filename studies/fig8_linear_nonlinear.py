@@ -21,8 +21,10 @@ import sys
 from typing import Sequence
 
 import numpy as np
+from scipy.signal import peak_prominences
 
 from clearance_hbm.branch import FOLD, PERIOD_DOUBLING, Branch, FrequencyResponse
+from clearance_hbm.peaks import branch_peaks
 from clearance_hbm.plots import stability_runs
 from formulation import cases
 from formulation.models import SdofModel
@@ -66,17 +68,6 @@ def simulate_from_hbm(model, branch: Branch, i: int) -> dict:
     for k in ("max", "min", "mean", "rms"):
         out[f"d_{k}"] = abs(getattr(r.summary, k) - getattr(s, k))
     return out
-
-
-def local_peaks(Omega: np.ndarray, y: np.ndarray, window: tuple[float, float],
-                prominence: float) -> list[tuple[float, float]]:
-    """Local maxima of y along a branch (in continuation order, so overhangs count once) inside
-    the Omega window that stand at least ``prominence`` above the lower of the two minima
-    around them."""
-    from scipy.signal import find_peaks
-
-    idx, _ = find_peaks(y, prominence=prominence)
-    return [(float(Omega[i]), float(y[i])) for i in idx if window[0] <= Omega[i] <= window[1]]
 
 
 def report_peak(study: runner.Study, name: str, where: tuple[Branch, int] | None, q: int,
@@ -158,7 +149,11 @@ def run(study: runner.Study) -> None:
                      "period-1 points with double-sided impacts span Omega")
         study.report("regimes_period1", sorted(set(regimes.tolist())),
                      "impact regimes met on the period-1 branch")
-        supers = local_peaks(Om, rms, (span[0], 0.4), prominence=2e-3)
+        # peaks located on the branch (clearance_hbm.peaks), kept where they stand 2e-3 rad
+        # above the lower of the minima around them
+        supers = [(p.Omega, p.value) for p in branch_peaks(main, "rms", w_r)
+                  if span[0] <= p.Omega <= 0.4
+                  and peak_prominences(rms, [p.index])[0][0] >= 2e-3]
         study.report("superharmonic_peaks", [[o, y] for o, y in supers],
                      "super-harmonic rms peaks below Omega 0.4 [Omega, delta_rms]")
         lin = linear_rms(model, Om)

@@ -1,0 +1,287 @@
+"""Resonance peaks as results: local maxima of a response measure along the branches of a
+frequency response, located exactly, with their sensitivities to model parameters.
+
+A peak of the measure J(a, w) (:mod:`formulation.measures`) on a branch R(a, w, p) = 0 is a
+stationary point of J along the solution curve. With z = (a, w) and the Lagrangian
+L = J - lambda' R / s it is the solution of the extended (KKT) system
+
+    F(z, lambda; p) = [ R(z, p) / s ;  grad_z J - (dR/dz)' lambda / s ] = 0,
+
+2n + 1 equations in 2n + 1 unknowns, valid through folds (nothing in it singles out w), solved
+by Newton from the best branch point with lambda from least squares there. Its Jacobian, exact
+from CasADi, holds the Hessian of L (second derivatives of the kink-corrected AFT residual and
+the measure's exact Hessian). The same Jacobian gives the sensitivities: with F_mu = dF/dp dp
+for a model scalar mu (:class:`clearance_hbm.problem.ParameterLens`),
+
+    d J*/d mu = dL/d mu = J_p dp - lambda' R_p dp / s        (the adjoint; envelope theorem)
+    d (z*, lambda*)/d mu = - F_(z, lambda)^-1 F_mu            (the peak frequency's motion)
+
+Order of a peak: on a period-1 branch the harmonic k of the measured signal with the largest
+amplitude at the peak: k = 1 a primary resonance, k >= 2 a super-harmonic resonance (near
+Omega_P / k); on a period-q branch (q >= 2) a sub-harmonic resonance.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+
+from continuation.floquet import floquet
+from continuation.newton import newton
+from formulation.equations import Model, numeric_equations
+from formulation.errors import InputError
+from formulation.measures import Measure, parse_measure
+from formulation.residual import HBSettings, build_residual, residual_key
+
+from .branch import Branch, FrequencyResponse
+from .problem import ParameterLens
+
+PRIMARY, SUPER, SUB = "primary", "super-harmonic", "sub-harmonic"
+
+
+@dataclass
+class Peak:
+    """One located peak of a measure on a branch of a response."""
+
+    branch: int
+    q: int
+    omega: float
+    Omega: float
+    value: float
+    stable: bool | None
+    order: str
+    k: int
+    coefficients: np.ndarray = field(repr=False)
+    located: bool = True
+    message: str = ""
+    max_abs_multiplier: float = math.nan
+    index: int = -1  # the branch point the peak was located from (the sampled maximum)
+    #: {parameter: {"value": dJ*/dmu, "omega": dw*/dmu, "Omega": dOmega*/dmu}}
+    sensitivities: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        out = {k: getattr(self, k) for k in ("branch", "q", "omega", "Omega", "value",
+                                             "stable", "order", "k", "located", "message",
+                                             "max_abs_multiplier")}
+        out["sensitivities"] = self.sensitivities
+        out["coefficients"] = np.asarray(self.coefficients, float).tolist()
+        return out
+
+
+class PeakSystem:
+    """The extended system F of the module docstring for one measure, model structure and
+    discretisation, with its exact Jacobians. Unknowns x = [a, w, lambda]."""
+
+    def __init__(self, model: Model, settings: HBSettings, measure: Measure) -> None:
+        self.model, self.settings, self.measure = model, settings, measure
+        self.hb = hb = build_residual(model, settings)
+        self.nvar = n = hb.nvar
+        self.p = hb.parameter_vector(model)
+        self.s = hb.residual_scale(self.p)
+        self._f = _functions(model, settings, measure)
+        self.size = 2 * n + 1
+
+    def evaluate(self, x: np.ndarray, p: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """F and dF/dx at x (p: the parameter vector, default the model's)."""
+        n = self.nvar
+        p = self.p if p is None else p
+        F, J = self._f["FJ"](x[:n], x[n], x[n + 1:], p, self.s)
+        return np.asarray(F, float).ravel(), np.asarray(J, float)
+
+    def parameter_derivative(self, x: np.ndarray, p: np.ndarray | None = None
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """(dF/dp, dL/dp) at x: the rows for the sensitivities."""
+        n = self.nvar
+        p = self.p if p is None else p
+        Fp, Lp = self._f["Fp"](x[:n], x[n], x[n + 1:], p, self.s)
+        return np.asarray(Fp, float), np.asarray(Lp, float).ravel()
+
+    def start(self, a: np.ndarray, w: float) -> np.ndarray:
+        """x0 at a branch point: lambda from least squares of (dR/dz)' lambda / s = grad J."""
+        n = self.nvar
+        _, Ja, Jw = self.hb.RJ(a, w, self.p)
+        A = np.hstack([np.asarray(Ja, float), np.asarray(Jw, float)]) / self.s
+        ga, gw = self.measure.gradient(a, w)
+        g = np.append(np.asarray(ga, float).ravel(), gw)
+        lam = np.linalg.lstsq(A.T, g, rcond=None)[0]
+        return np.concatenate([np.asarray(a, float).ravel(), [w], lam])[: 2 * n + 1]
+
+    def solve(self, x0: np.ndarray, tol: float = 1e-10, max_iter: int = 30):
+        """Newton on F = 0 (the package's one Newton loop)."""
+        return newton(lambda x: self.evaluate(x), x0, tol, max_iter)
+
+
+_FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
+
+
+def _functions(model: Model, settings: HBSettings, measure: Measure) -> dict[str, ca.Function]:
+    key = (residual_key(model, settings), measure.name)
+    if key not in _FUNCTIONS:
+        hb = build_residual(model, settings)
+        a, w, p, _, _, _ = hb._sensitivity_terms
+        R = hb._expression(hb._equations, a, w, 1.0, jacobians=False)[0]
+        lam = ca.MX.sym("lambda", hb.nvar)
+        s = ca.MX.sym("s")
+        J = measure.parametric(a, w, p)
+        L = J - ca.dot(lam, R) / s
+        F = ca.vertcat(R / s, ca.gradient(L, a), ca.gradient(L, w))
+        x = ca.vertcat(a, w, lam)
+        _FUNCTIONS[key] = {
+            "FJ": ca.Function("peak_FJ", [a, w, lam, p, s], [F, ca.jacobian(F, x)]),
+            "Fp": ca.Function("peak_Fp", [a, w, lam, p, s], [ca.jacobian(F, p),
+                                                              ca.gradient(L, p)]),
+        }
+        if len(_FUNCTIONS) > 32:
+            _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
+    return _FUNCTIONS[key]
+
+
+def find_peaks(response: FrequencyResponse, measure: str = "p2p",
+               sensitivity: Sequence[str] = ()) -> list[Peak]:
+    """Every peak of ``measure`` on every branch of ``response`` (interior local maxima of the
+    measure along a branch, located on the extended system), with the sensitivities of its
+    value and frequency to the named model scalars (``b``, ``alpha``, ``zeta``, ...).
+
+    A peak that Newton cannot locate is reported at its best branch point with
+    ``located = False`` and the reason, not dropped."""
+    if not isinstance(response, FrequencyResponse):
+        raise InputError("response must be a FrequencyResponse")
+    if response.vary != "omega":
+        raise InputError("peaks are found on frequency responses (this is a curve in "
+                         f"{response.vary})")
+    model = response.model
+    lenses = [ParameterLens.of(model, name) for name in sensitivity]
+    parse_measure(measure, model, response.settings)  # bad names fail before any work
+    peaks: list[Peak] = []
+    for b in response.branches:
+        peaks += branch_peaks(b, measure, response.reference_frequency, lenses)
+    return peaks
+
+
+def branch_peaks(b: Branch, measure: str = "p2p", reference_frequency: float = 1.0,
+                 lenses: Sequence[ParameterLens] = ()) -> list[Peak]:
+    """The peaks of one branch (see :func:`find_peaks`); each one's ``index`` is the branch
+    point nearest to it."""
+    if len(b) < 3:
+        return []
+    m = parse_measure(measure, b.model, b.settings)
+    values = np.array([m.value(pt.coefficients.ravel(), pt.omega) for pt in b.points])
+    candidates = [i for i in range(1, len(values) - 1)
+                  if values[i] > values[i - 1] and values[i] >= values[i + 1]]
+    if not candidates:
+        return []
+    system = PeakSystem(b.model, b.settings, m)
+    return _unique([_locate(system, b, i, values, list(lenses), reference_frequency)
+                    for i in candidates])
+
+
+def _locate(system: PeakSystem, b: Branch, i: int, values: np.ndarray,
+            lenses: list[ParameterLens], w_r: float) -> Peak:
+    pt = b.points[i]
+    n = system.nvar
+    x0 = system.start(pt.coefficients.ravel(), pt.omega)
+    t = time.perf_counter()
+    it = system.solve(x0)
+    located, message = it.converged, "located" if it.converged else \
+        f"not located (Newton: {it.message}); best branch point"
+    if located:
+        a, w = it.x[:n], float(it.x[n])
+        # the peak must lie on this stretch of the branch: between the neighbours in w or in
+        # the coefficients, and not below the sampled maximum
+        lo, hi = sorted((b.points[i - 1].omega, b.points[i + 1].omega))
+        value = system.measure.value(a, w)
+        step = max(np.linalg.norm(b.points[i + 1].coefficients - pt.coefficients),
+                   np.linalg.norm(b.points[i - 1].coefficients - pt.coefficients))
+        near = np.linalg.norm(a - pt.coefficients.ravel()) <= 2.0 * step + 1e-12
+        if not (near and (lo - 1e-9 <= w <= hi + 1e-9 or near)) or value < values[i] - 1e-12:
+            located, message = False, "not located (Newton left the peak's stretch of the " \
+                                      "branch); best branch point"
+    if not located:
+        a, w, value = pt.coefficients.ravel(), pt.omega, float(values[i])
+    peak = Peak(b.index, b.q, w, w / w_r, float(value), None, "", 0,
+                a.reshape(b.model.ndof, -1).copy(), located, message, index=i)
+    _order(peak, system, b, i, values)
+    _stability(peak, system)
+    if located and lenses:
+        _sensitivities(peak, system, it.x, lenses, w_r)
+    peak.message += f" ({time.perf_counter() - t:.3g} s)"
+    return peak
+
+
+def _order(peak: Peak, system: PeakSystem, b: Branch, i: int, values: np.ndarray) -> None:
+    """k: the harmonic of the measured signal whose amplitude rises most from the peak's base
+    (the neighbouring local minima of the measure along the branch) to the peak: the harmonic
+    that resonates there."""
+    lo = i
+    while lo > 0 and values[lo - 1] <= values[lo]:
+        lo -= 1
+    hi = i
+    while hi < len(values) - 1 and values[hi + 1] <= values[hi]:
+        hi += 1
+
+    def amplitudes(a: np.ndarray, w: float) -> np.ndarray:
+        c = system.measure.signal(a, w)
+        return np.hypot(c[1::2], c[2::2])
+
+    top = amplitudes(peak.coefficients.ravel(), peak.omega)
+    base = np.maximum(amplitudes(b.points[lo].coefficients.ravel(), b.points[lo].omega),
+                      amplitudes(b.points[hi].coefficients.ravel(), b.points[hi].omega))
+    k = int(np.argmax(top - base)) + 1 if top.size else 1
+    peak.k = k
+    peak.order = SUB if peak.q > 1 else (PRIMARY if k == 1 else SUPER)
+
+
+def _stability(peak: Peak, system: PeakSystem) -> None:
+    hb, st = system.hb, system.settings
+    D0, D1, D2 = (m.full() for m in hb.hill(peak.coefficients.ravel(), peak.omega, system.p))
+    eq = numeric_equations(system.model)
+    f = floquet(D0, D1, D2, system.model.ndof, st.harmonics, peak.omega / st.subharmonic,
+                float(np.trace(np.linalg.solve(eq.M, eq.C))))
+    peak.stable, peak.max_abs_multiplier = f.stable, f.max_abs
+
+
+def _sensitivities(peak: Peak, system: PeakSystem, x: np.ndarray,
+                   lenses: list[ParameterLens], w_r: float) -> None:
+    n = system.nvar
+    _, Jx = system.evaluate(x)
+    Fp, Lp = system.parameter_derivative(x)
+    for lens in lenses:
+        dp = lens.direction(system.p.size)
+        dx = -np.linalg.solve(Jx, Fp @ dp)
+        peak.sensitivities[lens.name] = {"value": float(Lp @ dp), "omega": float(dx[n]),
+                                         "Omega": float(dx[n]) / w_r}
+
+
+def _unique(peaks: list[Peak]) -> list[Peak]:
+    """Two branch maxima that Newton took to the same peak count once."""
+    out: list[Peak] = []
+    for p in peaks:
+        if any(q.branch == p.branch and q.located and p.located and
+               abs(q.omega - p.omega) <= 1e-9 * max(abs(p.omega), 1.0) and
+               abs(q.value - p.value) <= 1e-9 * max(abs(p.value), 1.0) for q in out):
+            continue
+        out.append(p)
+    return out
+
+
+def peaks_table(peaks: list[Peak], sensitivity: Sequence[str] = ()) -> tuple[list[str], list]:
+    """Rows of peaks.csv."""
+    header = ["branch", "q", "omega", "Omega", "value", "stable", "order", "k", "located",
+              "max_abs_multiplier"]
+    for name in sensitivity:
+        header += [f"d_value_d_{name}", f"d_Omega_d_{name}"]
+    rows = []
+    for p in peaks:
+        row = [p.branch, p.q, p.omega, p.Omega, p.value, p.stable, p.order, p.k, p.located,
+               p.max_abs_multiplier]
+        for name in sensitivity:
+            s = p.sensitivities.get(name)
+            row += [s["value"], s["Omega"]] if s else ["", ""]
+        rows.append(row)
+    return header, rows
