@@ -158,7 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     loc = sub.add_parser("locus", help="loci of folds, period doublings or Neimark-Sacker "
                          "points in (omega, NAME): each special point of the frequency response "
                          "continued in a second parameter, exactly on the bifurcation")
-    loc.add_argument("kind", choices=("fold", "period-doubling", "neimark-sacker"))
+    loc.add_argument("kind", choices=("fold", "period-doubling", "neimark-sacker", "peak"))
+    loc.add_argument("--measure", default="p2p",
+                     help="the measure whose peaks a 'peak' locus follows (default p2p)")
     _model_options(loc)
     loc.add_argument("--vary", required=True, metavar="NAME", help="the second parameter")
     loc.add_argument("--from", dest="start", type=_finite, required=True, metavar="A",
@@ -590,8 +592,13 @@ def run_locus(args: argparse.Namespace) -> int:
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = LocusOptions(frf=_frf_options(args))
     progress = _progress_printer(args, "locus")
+    if args.kind == "peak":
+        from formulation.measures import parse_measure
+
+        parse_measure(args.measure, model, settings)
     result = _computed(lambda: locus(model, args.kind, args.vary, args.start, args.end,
-                                     start * scale, end * scale, settings, options, progress))
+                                     start * scale, end * scale, settings, options, progress,
+                                     args.measure))
     files = save_loci(result, args.out)
     w_r = result.reference_frequency
     summary = {"message": result.message,

@@ -42,6 +42,7 @@ KINDS = {
     "fold": (FOLD, FoldSystem, "cusp"),
     "period-doubling": (PERIOD_DOUBLING, PeriodDoublingSystem, "doubling_interval_end"),
     "neimark-sacker": (NEIMARK_SACKER, NeimarkSackerSystem, "neimark_sacker_turn"),
+    "peak": ("peak", None, "peak_turn"),
 }
 RANGE_EXIT = "range_exit"
 
@@ -96,18 +97,19 @@ class Locus:
         """The locus's points at exactly mu (one per crossing of mu), each solved on the
         defining system with mu fixed from the interpolation of its bracketing points."""
         out = []
-        system, nvar = self.engine.problem.evaluate.__self__, self.points[0].coefficients.size
+        system = self.engine.problem.evaluate.__self__
+        nvar = system.nvar
+        jw, jmu = getattr(system, "index_w", nvar), getattr(system, "index_mu", nvar + 1)
         for a, b in zip(self.points, self.points[1:]):
             if (a.parameter - mu) * (b.parameter - mu) > 0 or a.parameter == b.parameter:
                 continue
             s = (mu - a.parameter) / (b.parameter - a.parameter)
-            y = np.concatenate([a.coefficients.ravel() + s * (b.coefficients.ravel()
-                                                              - a.coefficients.ravel()),
-                                [a.omega + s * (b.omega - a.omega), mu]])
-            system.start(y[:nvar], float(y[nvar]), float(mu))
-            fixed = self.engine.correct_fixed(y, nvar + 1)
+            y = system.start(a.coefficients.ravel() + s * (b.coefficients.ravel()
+                                                           - a.coefficients.ravel()),
+                             a.omega + s * (b.omega - a.omega), float(mu))
+            fixed = self.engine.correct_fixed(y, jmu)
             if fixed is not None:
-                out.append(_point(system, fixed[0], nvar, fixed[2]))
+                out.append(_point(system, fixed[0], jw, jmu, fixed[2]))
         return out
 
 
@@ -123,6 +125,7 @@ class LocusResult:
     skipped: list[str] = field(default_factory=list)
     message: str = ""
     seconds: float = 0.0
+    measure: str = ""  # the measure of a peak locus
 
     @property
     def reference_frequency(self) -> float:
@@ -136,10 +139,13 @@ class LocusResult:
 def locus(model: Model, kind: str, name: str, start: float, end: float,
           omega_start: float, omega_end: float, settings: HBSettings = HBSettings(),
           options: LocusOptions = LocusOptions(),
-          progress: Callable[[Progress], None] | None = None) -> LocusResult:
-    """Loci of the special points of ``kind`` (``fold``, ``period-doubling`` or
-    ``neimark-sacker``) of the frequency response over [omega_start, omega_end] (rad/s),
-    continued in (w, ``name``) with ``name`` in [start, end] (from the model's own value).
+          progress: Callable[[Progress], None] | None = None,
+          measure: str = "p2p") -> LocusResult:
+    """Loci of the special points of ``kind`` (``fold``, ``period-doubling``,
+    ``neimark-sacker``, or ``peak``: the peaks of ``measure``) of the frequency response over
+    [omega_start, omega_end] (rad/s), continued in (w, ``name``) with ``name`` in
+    [start, end] (from the model's own value). A peak locus shows how a peak's frequency and
+    value move with the parameter; it turns in mu where the peak merges with a trough.
 
     Raises InputError (before any output) for an unknown kind or parameter, a range outside
     the parameter's domain, or no special point of the kind on the response."""
@@ -167,14 +173,23 @@ def locus(model: Model, kind: str, name: str, start: float, end: float,
     clock = time.perf_counter()
     response = frequency_response(model, omega_start, omega_end, settings, frf_options,
                                   progress)
-    specials = [sp for sp in response.special_points if sp.kind == sp_kind]
     w_r = model.reference_frequency()
+    if sp_kind == "peak":
+        from .peaks import find_peaks
+
+        specials = []
+        for p in find_peaks(response, measure):
+            if p.located:
+                specials.append(SpecialPoint("peak", p.omega, p.branch, p.index,
+                                             p.coefficients, None, f"{measure} {p.value:.6g}"))
+    else:
+        specials = [sp for sp in response.special_points if sp.kind == sp_kind]
     if not specials:
         raise InputError(f"no {kind} point on the frequency response over Omega "
                          f"{omega_start / w_r:g}-{omega_end / w_r:g} at {name} = "
                          f"{lens.value:g}: nothing to continue")
     result = LocusResult(model, kind, name, tuple(sorted((omega_start, omega_end))),
-                         (mu_lo, mu_hi), response)
+                         (mu_lo, mu_hi), response, measure=measure if kind == "peak" else "")
     with threadpool_limits(limits=options.frf.blas_threads or None, user_api="blas"):
         for sp in specials:
             branch = response.branch(sp.branch)
@@ -182,8 +197,16 @@ def locus(model: Model, kind: str, name: str, start: float, end: float,
                 result.skipped.append(f"{sp.kind} at Omega {sp.omega / w_r:.6g} (branch "
                                       f"{sp.branch}) lies on an earlier locus")
                 continue
-            system = system_type(model, branch.settings, dp=lens.direction(
-                len(model.parameters())), mu_base=lens.value)
+            if sp_kind == "peak":
+                from formulation.measures import parse_measure
+
+                from .peaks import PeakLocusSystem
+
+                system = PeakLocusSystem(model, branch.settings, parse_measure(
+                    measure, model, branch.settings), lens)
+            else:
+                system = system_type(model, branch.settings, dp=lens.direction(
+                    len(model.parameters())), mu_base=lens.value)
             lc = _follow(system, sp, branch.settings, len(result.loci), lens, result, options,
                          turn_name)
             result.loci.append(lc)
@@ -201,7 +224,7 @@ def _follow(system, sp: SpecialPoint, settings: HBSettings, index: int, lens: Pa
     lc = Locus(index, result.kind, sp, settings)
     y0 = system.start(np.asarray(sp.coefficients, float).ravel(), sp.omega, lens.value)
     nvar = system.nvar
-    jw, jmu = nvar, nvar + 1
+    jw, jmu = getattr(system, "index_w", nvar), getattr(system, "index_mu", nvar + 1)
     w_lo, w_hi = result.omega_range
     problem = ContinuationProblem(system.evaluate, system.scale(y0), parameter=jmu,
                                   bounds={jw: (w_lo, w_hi), jmu: result.parameter_range},
@@ -243,7 +266,7 @@ def _follow(system, sp: SpecialPoint, settings: HBSettings, index: int, lens: Pa
             lc.events.append(CodimTwo(RANGE_EXIT, index, float(last.y[jw]), float(last.y[jmu]),
                                       f"left the range at {problem.name(j)} = {v:.8g}"))
     for direction, res in halves:
-        pts = [_point(system, cp.y, nvar, cp.residual) for cp in res.points]
+        pts = [_point(system, cp.y, jw, jmu, cp.residual) for cp in res.points]
         if direction < 0:
             lc.points = pts[::-1] + lc.points
         else:
@@ -251,9 +274,9 @@ def _follow(system, sp: SpecialPoint, settings: HBSettings, index: int, lens: Pa
     return lc
 
 
-def _point(system, y: np.ndarray, nvar: int, residual: float) -> LocusPoint:
-    coeffs = np.asarray(y[:nvar], float).reshape(system.model.ndof, -1).copy()
-    return LocusPoint(float(y[nvar]), float(y[nvar + 1]), coeffs, residual)
+def _point(system, y: np.ndarray, jw: int, jmu: int, residual: float) -> LocusPoint:
+    coeffs = np.asarray(y[:system.nvar], float).reshape(system.model.ndof, -1).copy()
+    return LocusPoint(float(y[jw]), float(y[jmu]), coeffs, residual)
 
 
 def _passes(lc: Locus, sp: SpecialPoint, settings: HBSettings, mu0: float) -> bool:
@@ -274,6 +297,10 @@ def locus_table(result: LocusResult) -> tuple[list[str], list[list[Any]]]:
     """Rows of loci.csv: locus, kind, omega, Omega, <NAME>, max, min, mean (of the critical
     solution's primary response), residual (max |G| of the defining system)."""
     header = ["locus", "kind", "omega", "Omega", result.vary, "max", "min", "mean", "residual"]
+    if result.kind == "peak":
+        from formulation.measures import parse_measure
+
+        header.append(result.measure)
     rows = []
     lens = ParameterLens.of(result.model, result.vary)
     w_r = result.reference_frequency
@@ -281,8 +308,12 @@ def locus_table(result: LocusResult) -> tuple[list[str], list[list[Any]]]:
         for pt in lc.points:
             model = lens.model_at(result.model, pt.parameter)
             s = HBMSolution(model, lc.settings, pt.omega, pt.coefficients, True, 0, 0.0).summary()
-            rows.append([lc.index, lc.kind, pt.omega, pt.omega / w_r, pt.parameter, s.max,
-                         s.min, s.mean, pt.residual])
+            row = [lc.index, lc.kind, pt.omega, pt.omega / w_r, pt.parameter, s.max, s.min,
+                   s.mean, pt.residual]
+            if result.kind == "peak":
+                row.append(parse_measure(result.measure, model, lc.settings).value(
+                    pt.coefficients.ravel(), pt.omega))
+            rows.append(row)
     return header, rows
 
 

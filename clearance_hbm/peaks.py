@@ -285,3 +285,44 @@ def peaks_table(peaks: list[Peak], sensitivity: Sequence[str] = ()) -> tuple[lis
             row += [s["value"], s["Omega"]] if s else ["", ""]
         rows.append(row)
     return header, rows
+
+
+class PeakLocusSystem:
+    """A peak continued in a model scalar mu: y = [a, w, lambda, mu], G = F(a, w, lambda;
+    p(mu)) with the exact Jacobian [dF/dx, dF/dp dp] (the defining system of a peak locus,
+    followed by :mod:`clearance_hbm.loci` like the bifurcations' systems)."""
+
+    kind = "peak"
+
+    def __init__(self, model: Model, settings: HBSettings, measure: Measure,
+                 lens: ParameterLens) -> None:
+        self.model, self.settings, self.lens = model, settings, lens
+        self.peak = PeakSystem(model, settings, measure)
+        self.measure = measure
+        self.nvar = self.peak.nvar
+        self.index_w, self.index_mu = self.nvar, 2 * self.nvar + 1
+        self.dp = lens.direction(self.peak.p.size)
+
+    def _p(self, mu: float) -> np.ndarray:
+        return self.lens.parameters(self.peak.p, mu)
+
+    def start(self, a: np.ndarray, w: float, mu: float) -> np.ndarray:
+        return np.append(self.peak.start(np.asarray(a, float).ravel(), float(w)), float(mu))
+
+    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, mu = y[:-1], float(y[-1])
+        p = self._p(mu)
+        F, J = self.peak.evaluate(x, p)
+        Fp, _ = self.peak.parameter_derivative(x, p)
+        return F, np.hstack([J, (Fp @ self.dp)[:, None]])
+
+    def refresh(self, y: np.ndarray) -> None:
+        """Nothing to refresh (no borders)."""
+
+    def scale(self, y: np.ndarray) -> np.ndarray:
+        n = self.nvar
+        a = np.abs(y[:n]).reshape(self.model.ndof, -1).max(axis=1)
+        xs = np.repeat(np.maximum(a, 1e-3 * max(a.max(), 1e-12)), self.settings.size)
+        lam = np.full(n, max(float(np.abs(y[n + 1:2 * n + 1]).max()), 1e-12))
+        return np.concatenate([xs, [self.model.reference_frequency()], lam,
+                               [max(abs(float(y[-1])), 1e-3)]])

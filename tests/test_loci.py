@@ -106,3 +106,27 @@ def test_locus_bad_input_one_line_exit_2(argv, message, tmp_path, capsys):
     assert code == 2 and message in err, err
     assert len([ln for ln in err.strip().splitlines() if not ln.startswith("note:")]) == 1
     assert not out.exists()
+
+
+def test_peak_locus_equals_peaks_of_independent_responses():
+    """Case 2's primary p2p peak continued in b: at b = 0.15 and 0.22 the locus equals the peak
+    located on an independent frequency response there."""
+    from clearance_hbm.peaks import find_peaks
+
+    res = locus(cases.case2(), "peak", "b", 0.12, 0.25, 0.6, 1.0, measure="p2p")
+    assert len(res.loci) == 1 and res.loci[0].success
+    lc = res.loci[0]
+    for b in (0.15, 0.22):
+        on = lc.at(b)
+        assert len(on) == 1
+        model = cases.case2().with_parameters(b=b)
+        independent = [p for p in find_peaks(frequency_response(model, 0.6, 1.0), "p2p")
+                       if p.order == "primary"]
+        assert len(independent) == 1
+        p = independent[0]
+        assert abs(on[0].omega - p.omega) < 1e-6
+        from formulation.measures import parse_measure
+
+        value = parse_measure("p2p", model, HBSettings()).value(on[0].coefficients.ravel(),
+                                                                 on[0].omega)
+        assert abs(value - p.value) < 1e-6 * p.value
