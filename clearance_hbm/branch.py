@@ -94,6 +94,7 @@ class Branch:
     rejoin: tuple[float, float] | None = None  # w interval where a switched branch came back
     unconfirmed: int = 0  # test-function sign changes without a critical multiplier
     vary: str = "omega"  # the continued quantity: omega, or a model parameter's name
+    status: str = ""  # how the continuation ended (continuation.problem statuses)
 
     @property
     def q(self) -> int:
@@ -161,6 +162,8 @@ class FrequencyResponse:
     options: dict[str, Any] = field(default_factory=dict)
     message: str = ""
     vary: str = "omega"  # omega for a frequency response, else the parameter continued
+    status: str = "complete"  # or "incomplete": a branch failed or the range is not covered
+    status_reason: str = ""
 
     @property
     def reference_frequency(self) -> float:

@@ -12,6 +12,7 @@ unless ``--omega-unit rad/s``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -21,10 +22,13 @@ import warnings
 from typing import Any, Sequence
 
 from formulation.cases import CASES, FIG14, INFERRED, get_case
-from formulation.errors import InputError, check_nonnegative, check_positive
+from formulation.errors import (ConvergenceError, InputError, check_int, check_nonnegative,
+                               check_positive)
 from formulation.model_io import load_model
 from formulation.models import SdofModel
 from formulation.residual import HBSettings
+
+from clearance_hbm.output import check_file_output, check_output
 
 DEFAULTS = FIG14  # the paper's Fig. 14 case when no model is given
 DEFAULT_OMEGA = 0.6
@@ -104,6 +108,9 @@ def _curve_options(p: argparse.ArgumentParser) -> None:
                    help="largest period (in excitation periods) reached by switching")
     p.add_argument("--max-step", type=_finite, default=None,
                    help="largest continuation step (scaled arc length, default 0.1)")
+    p.add_argument("--max-points", type=_integer, default=None,
+                   help="points per branch before the branch is cut (default 5000); a cut "
+                        "branch makes the result incomplete (exit 1)")
     p.add_argument("--out", default="out", metavar="DIR",
                    help="output directory for branches.csv, response.json and the plots "
                         "(default ./out)")
@@ -305,6 +312,8 @@ def run_point(args: argparse.Namespace) -> int:
     from clearance_hbm.point import HOMOTOPY, PointOptions, solve_point
     from continuation.newton import NewtonOptions
 
+    if args.plot:
+        check_file_output(args.plot, "--plot")
     model = model_from_args(args)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
     omega, omega_rad = _omega(args, model)
@@ -337,6 +346,8 @@ def run_point(args: argparse.Namespace) -> int:
 def run_simulate(args: argparse.Namespace) -> int:
     from simulation import SimulationOptions, simulate
 
+    if args.plot:
+        check_file_output(args.plot, "--plot")
     model = model_from_args(args)
     omega, omega_rad = _omega(args, model)
     if args.subharmonic is not None and args.subharmonic < 1:
@@ -384,9 +395,16 @@ def _frf_options(args: argparse.Namespace):
     from clearance_hbm.frf import FRFOptions
     from continuation.problem import ContinuationOptions
 
-    cont = ContinuationOptions() if args.max_step is None else ContinuationOptions(
-        max_step=check_positive("max-step", args.max_step),
-        step=min(ContinuationOptions().step, args.max_step))
+    kw: dict = {}
+    if args.max_step is not None:
+        kw.update(max_step=check_positive("max-step", args.max_step),
+                  step=min(ContinuationOptions().step, args.max_step))
+        if args.max_step < ContinuationOptions().min_step:
+            raise InputError(f"max-step must be >= {ContinuationOptions().min_step:g} (the "
+                             f"smallest step; got {args.max_step:g})")
+    if args.max_points is not None:
+        kw["max_points"] = check_int("max-points", args.max_points, 2)
+    cont = ContinuationOptions(**kw)
     return FRFOptions(continuation=cont, stability=not args.no_stability,
                       branch_switching=not args.no_branch_switching, max_period=args.max_period)
 
@@ -421,16 +439,32 @@ def _computed(compute):
     return result
 
 
+def _write_result(out: str, write) -> list:
+    """Write a result folder whole or not at all (clearance_hbm.output); the paths returned
+    are those of the folder in place."""
+    from clearance_hbm.output import result_directory
+    from continuation.interrupts import checkpoint
+
+    checkpoint()  # an interrupt during the computation stops here, before any file
+    target = check_output(out)
+    with result_directory(target) as d:
+        files = write(d)
+    return [target / os.path.relpath(f, d) for f in files]
+
+
 def _report_curve(args: argparse.Namespace, response) -> int:
     """Write a curve's files and print (or --json) its summary; frf and curve alike."""
     from clearance_hbm.plots import plot_frequency_response
     from clearance_hbm.results_io import save_response
 
-    files = save_response(response, args.out)
-    files.append(plot_frequency_response(response, os.path.join(args.out, "frf.png")))
-    if response.options.get("stability"):
-        files.append(plot_frequency_response(response, os.path.join(args.out, "frf_rms.png"),
-                                             quantity="rms"))
+    def write(d):
+        files = save_response(response, d)
+        files.append(plot_frequency_response(response, d / "frf.png"))
+        if response.options.get("stability"):
+            files.append(plot_frequency_response(response, d / "frf_rms.png", quantity="rms"))
+        return files
+
+    files = _write_result(args.out, write)
     w_r = response.reference_frequency
     curve = response.vary != "omega"
 
@@ -451,9 +485,13 @@ def _report_curve(args: argparse.Namespace, response) -> int:
                            for sp in response.special_points],
         "files": [str(f) for f in files],
     }
+    status = 0 if response.status == "complete" else 1
+    summary = {"status": response.status, "status_reason": response.status_reason, **summary}
     if args.json:
         print(json.dumps(summary, indent=2))
-        return 0
+        return status
+    if status:
+        print(f"INCOMPLETE: {response.status_reason}")
     print(response.message)
     label = response.vary if curve else "Omega"
     for b in summary["branches"]:
@@ -467,10 +505,11 @@ def _report_curve(args: argparse.Namespace, response) -> int:
         print(f"  {sp['kind']:<16} {at}Omega {sp['Omega']:.6f}  branch {sp['branch']}  "
               f"{sp['detail']}")
     print("written: " + ", ".join(summary["files"]))
-    return 0
+    return status
 
 
 def run_frf(args: argparse.Namespace) -> int:
+    check_output(args.out)  # before any work
     from clearance_hbm.frf import frequency_response
 
     model = model_from_args(args, FRF_CASE)
@@ -489,6 +528,7 @@ def run_frf(args: argparse.Namespace) -> int:
 
 
 def run_curve(args: argparse.Namespace) -> int:
+    check_output(args.out)  # before any work
     from clearance_hbm.frf import frequency_response, parameter_curve
     from clearance_hbm.problem import OMEGA, ParameterLens
 
@@ -519,6 +559,7 @@ def run_curve(args: argparse.Namespace) -> int:
 
 
 def run_peaks(args: argparse.Namespace) -> int:
+    check_output(args.out)  # before any work
     import csv
 
     from clearance_hbm.frf import frequency_response
@@ -545,20 +586,22 @@ def run_peaks(args: argparse.Namespace) -> int:
     peaks = _computed(lambda: find_peaks(response, args.measure, names))
     from clearance_hbm.results_io import save_response
 
-    files = save_response(response, args.out)
     header, rows = peaks_table(peaks, names)
-    csv_path = os.path.join(args.out, "peaks.csv")
-    with open(csv_path, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(header)
-        for row in rows:
-            writer.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
-    json_path = os.path.join(args.out, "peaks.json")
     data = {"measure": args.measure, "message": response.message,
             "peaks": [p.as_dict() for p in peaks], "sensitivity": names}
-    with open(json_path, "w") as fh:
-        json.dump(data, fh, indent=1)
-    files += [csv_path, json_path]
+
+    def write(d):
+        files = save_response(response, d)
+        with open(d / "peaks.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(header)
+            for row in rows:
+                writer.writerow([repr(float(v)) if isinstance(v, float) else v for v in row])
+        with open(d / "peaks.json", "w") as fh:
+            json.dump(data, fh, indent=1)
+        return files + [d / "peaks.csv", d / "peaks.json"]
+
+    files = _write_result(args.out, write)
     if args.json:
         print(json.dumps({k: v for k, v in data.items()} | {"files": [str(f) for f in files]},
                          indent=2, default=float))
@@ -576,6 +619,7 @@ def run_peaks(args: argparse.Namespace) -> int:
 
 
 def run_locus(args: argparse.Namespace) -> int:
+    check_output(args.out)  # before any work
     from clearance_hbm.loci import LocusOptions, locus, save_loci
     from clearance_hbm.problem import ParameterLens
 
@@ -599,7 +643,7 @@ def run_locus(args: argparse.Namespace) -> int:
     result = _computed(lambda: locus(model, args.kind, args.vary, args.start, args.end,
                                      start * scale, end * scale, settings, options, progress,
                                      args.measure))
-    files = save_loci(result, args.out)
+    files = _write_result(args.out, lambda d: save_loci(result, d))
     w_r = result.reference_frequency
     summary = {"message": result.message,
                "loci": [{"index": lc.index, "start_Omega": lc.start.omega / w_r,
@@ -668,14 +712,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed its one line (or --help)
         return int(exc.code or 0)
+    from continuation.interrupts import deferred
+
     try:
-        return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
-                "curve": run_curve, "locus": run_locus, "peaks": run_peaks,
-                "validate": run_validate,
-                "study": run_study_command}[args.command](args)
+        with deferred():
+            return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
+                    "curve": run_curve, "locus": run_locus, "peaks": run_peaks,
+                    "validate": run_validate,
+                    "study": run_study_command}[args.command](args)
+    except KeyboardInterrupt:
+        print(f"clearance-hbm {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # the reader of stdout went away (| head): not an error of ours
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush errors at exit
+        return 0
     except InputError as exc:
         print(f"clearance-hbm {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ConvergenceError as exc:
+        print(f"clearance-hbm {args.command}: not converged: {exc}", file=sys.stderr)
+        return 1
     except Exception as exc:  # a bug, not bad input: say so in one line unless debugging
         if os.environ.get("CLEARANCE_HBM_DEBUG"):
             raise

@@ -40,13 +40,14 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from continuation.floquet import FloquetResult, floquet
-from continuation.problem import (STOPPED, ContinuationOptions, ContinuationPoint,
+from continuation.problem import (STOPPED, SUCCESS, ContinuationOptions, ContinuationPoint,
                                   ContinuationProblem, ContinuationResult, Event, LocatedEvent,
                                   Stop)
 from continuation.pseudo_arclength import PseudoArclength, branch_from, fold_event
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
-from formulation.errors import InputError, check_int, check_positive
+from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
+                               is_real)
 from formulation.residual import HBSettings
 
 from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
@@ -288,8 +289,7 @@ def parameter_curve(model: Model, name: str, start: float, end: float, omega: fl
 
 
 def _check_number(name: str, v: object, positive: bool = False) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or \
-            not math.isfinite(v) or (positive and v <= 0):
+    if not is_real(v) or not math.isfinite(v) or (positive and v <= 0):
         raise InputError(f"{name} must be a finite number{' > 0' if positive else ''} "
                          f"(got {v!r})")
 
@@ -335,7 +335,7 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         "branch_switching": options.branch_switching, "max_period": options.max_period},
         vary=problem.vary)
     if not start_sol.converged:
-        raise InputError(f"no periodic solution found at {what}: {start_sol.message}")
+        raise ConvergenceError(f"no periodic solution found at {what}: {start_sol.message}")
     if start_sol.note:
         raise InputError(f"at {what}: {start_sol.note}; start the sub-harmonic branch where it "
                          "exists, or let branch switching reach it from the period-1 curve")
@@ -353,9 +353,19 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
     run = _Run(response, options, progress, clock)
     run.trace(Branch(0, model, settings, vary=problem.vary), first, y0, None,
               float(np.sign(end - start)))
+    if _uncovered(response, lo, hi):
+        # the start solution lies on a part of the curve that folds back to the start bound:
+        # the rest of the range is reached from a solution at the other end
+        model_end = model if lens is None else lens.model_at(model, float(end))
+        omega_end = float(end) if lens is None else float(problem.omega)
+        other = solve_point(model_end, omega_end, settings, options.point)
+        if other.converged and not other.note:
+            y1 = np.append(other.coefficients.ravel(), float(end))
+            run.trace(Branch(len(response.branches), model, settings, vary=problem.vary),
+                      first, y1, None, float(np.sign(start - end)))
     # Doublings are switched in the order found; each is checked when its turn comes, so a
     # doubling where an earlier switched branch came back is not switched again.
-    pending = [(response.branches[0], sp) for sp in response.branches[0].special]
+    pending = [(b, sp) for b in response.branches for sp in b.special]
     tol = 1e-3 * first.problem.scale[-1]
     while pending and options.branch_switching:
         parent, sp = pending.pop(0)
@@ -385,7 +395,38 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
     response.message = (f"{len(response.branches)} branch(es), {run.total} points, "
                         f"{len(response.special_points)} special point(s) in "
                         f"{time.perf_counter() - clock:.3g} s" + response.message)
+    _judge(response, lo, hi)
     return response
+
+
+def _uncovered(response: FrequencyResponse, lo: float, hi: float) -> bool:
+    """Do the branches started from a solve (not switched) leave part of [lo, hi] out?"""
+    spans = sorted((float(b.values.min()), float(b.values.max())) for b in response.branches
+                   if b.parent is None and len(b))
+    tol = 1e-9 * max(abs(lo), abs(hi), 1.0)
+    reach = lo
+    for a, b in spans:
+        if a > reach + tol:
+            return True
+        reach = max(reach, b)
+    return reach < hi - tol
+
+
+def _judge(response: FrequencyResponse, lo: float, hi: float) -> None:
+    """status "complete" only if every branch ended as it should (a bound, a return to its
+    parent, an isola) and the range is covered; else "incomplete" and why."""
+    reasons = [f"branch {b.index} {b.message}" for b in response.branches
+               if b.status not in ("", *SUCCESS)]
+    if _uncovered(response, lo, hi):
+        what = "Omega" if response.vary == OMEGA else response.vary
+        scale = response.reference_frequency if response.vary == OMEGA else 1.0
+        got = [b for b in response.branches if b.parent is None and len(b)]
+        span = ", ".join(f"{b.values.min() / scale:.6g}-{b.values.max() / scale:.6g}"
+                         for b in got)
+        reasons.insert(0, f"the curve covers {what} {span} of {lo / scale:.6g}-"
+                          f"{hi / scale:.6g} only")
+    response.status = "incomplete" if reasons else "complete"
+    response.status_reason = "; ".join(reasons)
 
 
 def _shown(pt: BranchPoint, response: FrequencyResponse) -> float:
@@ -469,6 +510,7 @@ class _Run:
             where = ("nan" if last is None else f"{_shown(last, response):.8g}")
             what = "Omega" if tr.lens is None else tr.lens.name
             branch.message = f"{res.message} (last point at {what} {where})"
+        branch.status = res.status
         branch.unconfirmed = sum(res.unconfirmed.values())
         if branch.unconfirmed:
             branch.message += (f"; {branch.unconfirmed} sign change(s) of a multiplier test "

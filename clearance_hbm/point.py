@@ -13,7 +13,7 @@ from continuation.problem import REACHED_BOUND, ContinuationOptions, Continuatio
 from continuation.pseudo_arclength import PseudoArclength
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
-from formulation.errors import InputError
+from formulation.errors import InputError, is_real
 from formulation.initial_guess import linear_guess, mean_point, subharmonic_seeds
 from formulation.residual import HarmonicBalance, HBSettings, build_residual
 from formulation.solution import HBMSolution
@@ -117,8 +117,7 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
     amplitude from the static equilibrium; the Fourier coefficients of a simulated steady state;
     and last IPOPT least squares. The result's message lists the attempts.
     """
-    if isinstance(omega, bool) or not isinstance(omega, (int, float, np.floating)) or \
-            not math.isfinite(omega) or omega <= 0:
+    if not is_real(omega) or not math.isfinite(omega) or omega <= 0:
         raise InputError(f"omega must be a finite number > 0 (got {omega!r})")
     hb = build_residual(model, settings)
     p = hb.parameter_vector(model)

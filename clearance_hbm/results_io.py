@@ -132,6 +132,8 @@ def save_response(response: FrequencyResponse, directory: str | Path) -> list[Pa
         "settings": _settings_dict(response.settings),
         "options": response.options,
         "vary": response.vary,
+        "status": response.status,
+        "status_reason": response.status_reason,
         "message": response.message,
         "columns": header,
         "branches": [_branch_meta(b, response) for b in response.branches],
@@ -161,6 +163,7 @@ def _branch_meta(b: Branch, response: FrequencyResponse) -> dict[str, Any]:
         "parent": b.parent, "origin": b.origin, "message": b.message,
         "evaluations": b.evaluations, "points": len(b.points), "special_points": len(b.special),
         "rejoin": None if b.rejoin is None else [float(v) for v in b.rejoin],
+        "status": b.status,
     }
     if b.model != response.model:
         # a branch continued on a changed model (rare) keeps its own
@@ -315,14 +318,17 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
             special=specials[s: s + n_special], parent=bm["parent"], origin=bm["origin"],
             message=str(bm["message"]), evaluations=int(bm["evaluations"]),
             rejoin=None if bm.get("rejoin") is None else (float(bm["rejoin"][0]),
-                                                           float(bm["rejoin"][1])), vary=vary))
+                                                           float(bm["rejoin"][1])), vary=vary,
+            status=str(bm.get("status", ""))))
         s += n_special
     if r != len(rows):
         raise InputError(f"{csv_path.name} has {len(rows)} rows, response.json accounts for {r}")
     if s != len(specials):
         raise InputError(f"response.json lists {len(specials)} special points, its branches {s}")
     return FrequencyResponse(model=model, settings=_settings(meta["settings"]), branches=branches,
-                             options=meta["options"], message=str(meta["message"]), vary=vary)
+                             options=meta["options"], message=str(meta["message"]), vary=vary,
+                             status=str(meta.get("status", "complete")),
+                             status_reason=str(meta.get("status_reason", "")))
 
 
 def _point(row: list[str], col: dict[str, int], mu_count: int, coef_cols: list[str],

@@ -21,6 +21,8 @@ import numpy as np
 
 from formulation.errors import InputError, check_int, check_positive
 
+from .interrupts import checkpoint
+
 _METHODS = ("newton", "kinsol")
 
 
@@ -177,6 +179,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     r, J = fun(x)
     norm = measure(r)
     for k in range(max_iter + 1):
+        checkpoint()
         if not np.isfinite(norm):
             return NewtonIterate(x, False, k, norm, None, "residual not finite")
         if norm <= tol:

@@ -38,6 +38,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 import scipy.linalg
 
+from .interrupts import checkpoint
 from .newton import newton
 from .problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED,
                       ContinuationOptions, ContinuationPoint, ContinuationProblem,
@@ -163,6 +164,7 @@ class PseudoArclength:
         h = o.step if step is None else float(step)
         box = {j: (lo / self.scale[j], hi / self.scale[j]) for j, (lo, hi) in pb.bounds.items()}
         while count < o.max_points:
+            checkpoint()
             pred = z + h * t
             trial = self.correct(pred, t)
             reason = ""

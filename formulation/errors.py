@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import numbers
+
+import numpy as np
 
 
 class InputError(ValueError):
@@ -13,11 +16,19 @@ class InputError(ValueError):
     """
 
 
+class ConvergenceError(RuntimeError):
+    """A solve did not converge (not bad input): the command line reports it with exit 1."""
+
+
+def is_real(value: object) -> bool:
+    """A real number: Python's or numpy's int or float; not a bool, not a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 def check_finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a finite number (got {value!r})") from None
+    if not is_real(value):
+        raise InputError(f"{name} must be a finite number (got {value!r})")
+    value = float(value)
     if not math.isfinite(value):
         raise InputError(f"{name} must be a finite number (got {value})")
     return value
@@ -38,9 +49,8 @@ def check_nonnegative(name: str, value: float) -> float:
 
 
 def check_int(name: str, value: int, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int,)) and not (
-        isinstance(value, float) and value.is_integer()
-    ):
+    if not is_real(value) or not (isinstance(value, numbers.Integral) or (
+            math.isfinite(float(value)) and float(value).is_integer())):
         raise InputError(f"{name} must be an integer >= {minimum} (got {value!r})")
     value = int(value)
     if value < minimum:
