@@ -419,7 +419,7 @@ class BifurcationSystem:
         w_r for theta (an angular frequency)."""
         a, w, mu = self.split(y)
         eq = numeric_equations(self.model)
-        b = max([max(c.b_plus, c.b_minus) for c in eq.couplings] or [1.0])
+        b = max([c.clearance.gap_scale for c in eq.couplings] + [0.0]) or 1.0
         size = np.abs(self.hb.coefficients(a)).max(axis=1)
         xs = np.maximum(size, max(1e-3 * b, 1e-3 * float(size.max())))
         wr = self.model.reference_frequency()

@@ -16,6 +16,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -36,7 +37,21 @@ FRF_CASE = "case2"  # frf with no model: the paper's Fig. 8 case
 FRF_RANGE = (0.2, 1.6)
 
 
+#: the largest magnitude of a number on the command line (anything larger overflows somewhere
+#: in a torque, a frequency squared or an amplitude, far from where it was given)
+MAX_MAGNITUDE = 1e12
+#: Omega (w / w_r) outside this range is not a torsional-vibration question that the solvers
+#: can answer in reasonable time (one excitation period spans 1000 natural periods at 1e-3)
+OMEGA_RANGE = (1e-3, 1e3)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # "-inf", "-1e-3", "-.5" are values, not options
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
     def error(self, message: str) -> None:  # one line, not usage + message
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -48,7 +63,20 @@ def _finite(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
+    if abs(value) > MAX_MAGNITUDE:
+        raise argparse.ArgumentTypeError(f"must be a number of magnitude <= {MAX_MAGNITUDE:g} "
+                                         f"(got {text})")
     return value
+
+
+def _check_omega(name: str, value: float, unit: str, w_r: float) -> None:
+    """Omega inside OMEGA_RANGE (w / w_r, whatever unit it was given in)."""
+    Omega = value / w_r if unit == "rad/s" else value
+    lo, hi = OMEGA_RANGE
+    if not lo <= Omega <= hi:
+        raise InputError(f"{name} must give Omega = w / w_r between {lo:g} and {hi:g} (got "
+                         f"{value:g} {'rad/s' if unit == 'rad/s' else '(dimensionless)'}, w_r = "
+                         f"{w_r:g} rad/s)")
 
 
 def _integer(text: str) -> int:
@@ -65,9 +93,10 @@ def _assignment(text: str) -> tuple[str, float]:
     return name.strip(), _finite(value)
 
 
-def _model_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("model (a TOML file, a built-in case, or sdof flags; default: the "
-                             "paper's Fig. 14 case)")
+def _model_options(p: argparse.ArgumentParser, default: str = "fig14") -> None:
+    g = p.add_argument_group(f"model (a TOML file, a built-in case, or sdof flags; default: the "
+                             f"built-in case {default}, whose values also fill any sdof flag "
+                             "not given)")
     g.add_argument("model_file", nargs="?", help="TOML model file (see formulation/model_io.py)")
     g.add_argument("--case", choices=sorted(CASES), help="built-in parameter set of the paper")
     for name, help_ in (("I", "inertia (default 1)"), ("K", "second-stage stiffness (default 1)"),
@@ -119,12 +148,16 @@ def _curve_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="clearance-hbm", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="clearance-hbm", description=(
+        "Harmonic balance for torsional systems with clearances: frequency responses with "
+        "stability and sub-harmonic branches (frf), curves in any parameter (curve), resonance "
+        "peaks (peaks), loci of bifurcations (locus), validation by shooting (validate), "
+        "single frequencies (point, simulate) and the paper's studies (study)."))
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     frf = sub.add_parser("frf", help="frequency-response curve: continuation, Hill stability, "
                          "bifurcations, period-doubled branches (default: the paper's Fig. 8 "
                          "case, Case 2 with alpha = 0.25, Omega 0.2-1.6)")
-    _model_options(frf)
+    _model_options(frf, FRF_CASE)
     frf.add_argument("--omega-start", type=_finite, default=None,
                      help=f"start frequency (default {FRF_RANGE[0]})")
     frf.add_argument("--omega-end", type=_finite, default=None,
@@ -134,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     curve = sub.add_parser("curve", help="periodic responses at a fixed frequency as one model "
                            "parameter varies (alpha, b, zeta, Fm, Fp, a chain's clutch.K, ...), "
                            "with stability, bifurcations and period-doubled branches")
-    _model_options(curve)
+    _model_options(curve, FRF_CASE)
     curve.add_argument("--vary", required=True, metavar="NAME",
                        help="the parameter continued (omega gives the frequency response)")
     curve.add_argument("--from", dest="start", type=_finite, required=True, metavar="A",
@@ -149,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     pk = sub.add_parser("peaks", help="every resonance peak of a measure on the frequency "
                         "response, located exactly, with its order, stability and (with "
                         "--sensitivity) the derivatives of its value and frequency")
-    _model_options(pk)
+    _model_options(pk, FRF_CASE)
     pk.add_argument("--omega-start", type=_finite, default=None,
                     help=f"start frequency (default {FRF_RANGE[0]})")
     pk.add_argument("--omega-end", type=_finite, default=None,
@@ -168,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("kind", choices=("fold", "period-doubling", "neimark-sacker", "peak"))
     loc.add_argument("--measure", default="p2p",
                      help="the measure whose peaks a 'peak' locus follows (default p2p)")
-    _model_options(loc)
+    _model_options(loc, FRF_CASE)
     loc.add_argument("--vary", required=True, metavar="NAME", help="the second parameter")
     loc.add_argument("--from", dest="start", type=_finite, required=True, metavar="A",
                      help="one end of its range (the range must hold the model's value)")
@@ -248,13 +281,24 @@ def model_from_args(args: argparse.Namespace, default_case: str | None = None):
               + (" (inferred parameters: Table 3 of the paper is missing)"
                  if default_case in INFERRED else ""), file=sys.stderr)
     else:
-        model = _sdof_from_flags(given)
+        base = default_case or "fig14"
+        model = _sdof_from_flags(given, _normalised(get_case(base)))
+        if default_case is not None:  # (point and simulate say theirs in --help)
+            print(f"note: sdof flags given; the others are those of the built-in case {base}",
+                  file=sys.stderr)
     if args.set:
         model = model.with_parameters(**dict(args.set))
     return model
 
 
-def _sdof_from_flags(f: dict[str, float]) -> SdofModel:
+def _normalised(model: SdofModel) -> dict[str, float]:
+    """zeta, alpha, b, Fm, Fp of an sdof case (the defaults of the sdof flags)."""
+    return {"zeta": model.zeta, "alpha": model.clearance.alpha, "b": model.clearance.b_plus,
+            "Fm": model.excitation.mean / model.I,
+            "Fp": model.excitation.harmonics[0].amplitude / model.I}
+
+
+def _sdof_from_flags(f: dict[str, float], defaults: dict[str, float] = DEFAULTS) -> SdofModel:
     from formulation.clearance import Clearance
     from formulation.excitation import Excitation
 
@@ -266,15 +310,15 @@ def _sdof_from_flags(f: dict[str, float]) -> SdofModel:
     # I, K and zeta enter C = 2 zeta sqrt(K I) before the model validates them
     I, K = check_positive("I", f.get("I", 1.0)), check_positive("K", f.get("K", 1.0))
     C = f["C"] if "C" in f else 2.0 * check_nonnegative(
-        "zeta", f.get("zeta", DEFAULTS["zeta"])) * math.sqrt(K * I)
-    alpha = f.get("alpha", DEFAULTS["alpha"])
+        "zeta", f.get("zeta", defaults["zeta"])) * math.sqrt(K * I)
+    alpha = f.get("alpha", defaults["alpha"])
     sharp = f.get("sharpness")
     if "b_plus" in f:
         clr = Clearance(alpha, f["b_plus"], f["b_minus"], sharp)
     else:
-        clr = Clearance.symmetric(alpha, f.get("b", DEFAULTS["b"]), sharp)
-    Tm = f["Tm"] if "Tm" in f else I * f.get("Fm", DEFAULTS["Fm"])
-    Tp = f["Tp"] if "Tp" in f else I * f.get("Fp", DEFAULTS["Fp"])
+        clr = Clearance.symmetric(alpha, f.get("b", defaults["b"]), sharp)
+    Tm = f["Tm"] if "Tm" in f else I * f.get("Fm", defaults["Fm"])
+    Tp = f["Tp"] if "Tp" in f else I * f.get("Fp", defaults["Fp"])
     return SdofModel(I, C, K, clr, Excitation.single(Tm, Tp))
 
 
@@ -283,6 +327,7 @@ def _omega(args: argparse.Namespace, model) -> tuple[float, float]:
     value = DEFAULT_OMEGA if args.omega is None else args.omega
     if value <= 0:
         raise InputError(f"omega must be > 0 (got {value:g})")
+    _check_omega("omega", value, args.omega_unit, model.reference_frequency())
     if args.omega_unit == "rad/s":
         return value, value
     return value, value * model.reference_frequency()
@@ -519,6 +564,7 @@ def run_frf(args: argparse.Namespace) -> int:
     for name, v in (("omega-start", start), ("omega-end", end)):
         if v <= 0:
             raise InputError(f"{name} must be > 0 (got {v:g})")
+        _check_omega(name, v, args.omega_unit, model.reference_frequency())
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
     progress = _progress_printer(args, "frf")
@@ -578,6 +624,7 @@ def run_peaks(args: argparse.Namespace) -> int:
     for name, v in (("omega-start", start), ("omega-end", end)):
         if v <= 0:
             raise InputError(f"{name} must be > 0 (got {v:g})")
+        _check_omega(name, v, args.omega_unit, model.reference_frequency())
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
     progress = _progress_printer(args, "peaks")
@@ -630,6 +677,7 @@ def run_locus(args: argparse.Namespace) -> int:
     for name, v in (("omega-start", start), ("omega-end", end)):
         if v <= 0:
             raise InputError(f"{name} must be > 0 (got {v:g})")
+        _check_omega(name, v, args.omega_unit, model.reference_frequency())
     lens = ParameterLens.of(model, args.vary)  # bad names and ranges fail before any work
     for v in (args.start, args.end):
         lens.model_at(model, v)
@@ -674,6 +722,7 @@ def run_validate(args: argparse.Namespace) -> int:
     from clearance_hbm.validate import format_table, validate_response
 
     tol = check_positive("tol", args.tol)
+    check_int("--points", args.points, 1)
     response = load_response(args.result_dir)
     rows = validate_response(response, per_branch=args.points)
     if args.json:

@@ -49,12 +49,16 @@ from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
 from formulation.residual import HBSettings
+from formulation.resources import check_memory
 
 from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
                      FrequencyResponse, SpecialPoint)
 from .point import PointOptions, solve_point
 from .problem import OMEGA, HBProblem
 
+
+#: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
+HILL_LIMIT = 3000
 
 #: a located period doubling / Neimark-Sacker point must have its critical multiplier(s) this
 #: close to -1 / the unit circle
@@ -87,6 +91,11 @@ class FRFOptions:
     def __post_init__(self) -> None:
         if not isinstance(self.continuation, ContinuationOptions):
             raise InputError("continuation must be a ContinuationOptions")
+        if not isinstance(self.point, PointOptions):
+            raise InputError(f"point must be a PointOptions (got {self.point!r})")
+        for name in ("stability", "branch_switching"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InputError(f"{name} must be True or False (got {getattr(self, name)!r})")
         check_int("max_period", self.max_period, 1)
         check_int("max_branches", self.max_branches, 1)
         check_positive("switch_step", self.switch_step)
@@ -221,11 +230,18 @@ def _ns_test(f: FloquetResult) -> float:
 
 def _xscale(model: Model, coefficients: np.ndarray) -> np.ndarray:
     """Per-coordinate scale of the coefficients: their size at the start, not below a
-    thousandth of the largest clearance (so a coordinate at rest still counts)."""
-    eq = numeric_equations(model)
-    b = max([max(c.b_plus, c.b_minus) for c in eq.couplings] or [1.0])
+    thousandth of the largest (so a coordinate at rest still counts). The scale comes from the
+    response alone: a floor from the clearance's gap made the arc length of a small response
+    (or of a one-sided stop written with a huge far gap) almost pure w, so that peaks were
+    stepped over and folds could not be turned (issues 13 and 15). Only a response that is zero
+    everywhere falls back to the gap."""
     size = np.abs(coefficients).max(axis=1)
-    return np.maximum(size, max(1e-3 * b, 1e-3 * float(size.max())))
+    top = float(size.max())
+    if not top > 0:
+        eq = numeric_equations(model)
+        gaps = [g for c in eq.couplings for g in (c.b_plus, c.b_minus) if np.isfinite(g) and g > 0]
+        top = 1e3 * (min(gaps) if gaps else 1.0) * 1e-3
+    return np.maximum(size, 1e-3 * top)
 
 
 def embed(coefficients: np.ndarray, factor: int = 2) -> np.ndarray:
@@ -329,9 +345,23 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         options_dict = {"vary": lens.name, "omega": float(problem.omega),
                         "start": float(start), "end": float(end)}
         value_scale = max(abs(float(start)), abs(float(end)))
+    if options.stability:
+        m = model.ndof * settings.size
+        if 2 * m > HILL_LIMIT:
+            seconds = 0.15 * (2 * m / 450.0) ** 3
+            raise InputError(f"stability by Hill's method needs a {2 * m} x {2 * m} eigenproblem "
+                             f"at every point (about {seconds:.3g} s each; 0.15 s measured at 450)"
+                             f", above the limit of {HILL_LIMIT}; use --no-stability (or "
+                             "stability=False), or fewer harmonics")
+    if options.branch_switching and options.max_period > settings.subharmonic:
+        # the deepest switched branch has max_period / q times the harmonics and samples
+        factor = 2 ** int(math.log2(options.max_period // settings.subharmonic))
+        check_memory(factor * settings.harmonics, factor * settings.samples,
+                     f" (x{factor} on the period-{factor * settings.subharmonic} branches of "
+                     "max_period)")
     start_sol = solve_point(model0, omega0, settings, options.point, initial)
     response = FrequencyResponse(model, settings, options={
-        **options_dict, "stability": options.stability,
+        **options_dict, "tol": options.continuation.tol, "stability": options.stability,
         "branch_switching": options.branch_switching, "max_period": options.max_period},
         vary=problem.vary)
     if not start_sol.converged:

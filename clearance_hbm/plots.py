@@ -30,15 +30,23 @@ def plot_time_history(path: str | Path, t: np.ndarray, series: dict[str, np.ndar
     for k, (label, values) in enumerate(series.items()):
         ax.plot(t, values, styles[k % len(styles)], label=label)
     if clearance is not None:
-        for level, name in ((clearance.b_plus, "+b"), (-clearance.b_minus, "-b")):
-            ax.axhline(level, color="0.5", lw=0.8, ls="-.")
-            ax.annotate(name, (t[-1], level), textcoords="offset points", xytext=(4, -3),
-                        fontsize=8, color="0.4")
+        draw_transitions(ax, clearance)
     ax.set_xlabel("t (the model's time unit)")
     ax.set_ylabel("delta (rad)")
     ax.set_title(title, fontsize=10)
     ax.legend(loc="best", fontsize=8)
     return _save(fig, ax, path)
+
+
+def draw_transitions(ax, clearance: Clearance) -> None:
+    """The clearance's stage transitions (+b and -b; one for a one-sided contact),
+    dash-dotted grey, labelled at the right edge."""
+    for side, level in clearance.transitions:
+        ax.axhline(level, color="0.5", lw=0.8, ls="-.")
+        # clipped: a label of a level outside the y-limits would push tight_layout around
+        ax.annotate("+b" if side > 0 else "-b", (0.999, level),
+                    xycoords=("axes fraction", "data"), textcoords="offset points",
+                    xytext=(4, -3), fontsize=8, color="0.4", annotation_clip=True)
 
 
 # -- frequency responses ------------------------------------------------------------------------
@@ -125,11 +133,7 @@ def plot_frequency_response(response: FrequencyResponse, path: str | Path,
                         mec="k", mew=0.8, ls="none", zorder=5)
     couplings = numeric_equations(response.model).couplings
     if quantity == "extremes" and couplings:
-        clearance = couplings[0].clearance
-        for level, name in ((clearance.b_plus, "+b"), (-clearance.b_minus, "-b")):
-            ax.axhline(level, color="0.5", lw=0.8, ls="-.")
-            ax.annotate(name, (1.0, level), xycoords=("axes fraction", "data"),
-                        textcoords="offset points", xytext=(4, -3), fontsize=8, color="0.4")
+        draw_transitions(ax, couplings[0].clearance)
     handles = [Line2D([], [], color=period_colour(q), lw=1.4, label=f"period {q}")
                for q in sorted(periods)]
     if len(flags) > 1 or flags - {1}:

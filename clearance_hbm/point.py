@@ -105,6 +105,16 @@ class PointOptions:
     simulation_guess: bool = True
     min_subharmonic_content: float = 1e-4
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.newton, NewtonOptions):
+            raise InputError(f"newton must be a NewtonOptions (got {self.newton!r})")
+        if self.homotopy is not None and not isinstance(self.homotopy, ContinuationOptions):
+            raise InputError(f"homotopy must be a ContinuationOptions or None (got "
+                             f"{self.homotopy!r})")
+        if not isinstance(self.simulation_guess, (bool, np.bool_)):
+            raise InputError(f"simulation_guess must be True or False (got "
+                             f"{self.simulation_guess!r})")
+
 
 def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
                 options: PointOptions = PointOptions(),
@@ -117,6 +127,12 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
     amplitude from the static equilibrium; the Fourier coefficients of a simulated steady state;
     and last IPOPT least squares. The result's message lists the attempts.
     """
+    if not isinstance(model, Model):
+        raise InputError(f"model must be a model object (got {model!r})")
+    if not isinstance(settings, HBSettings):
+        raise InputError(f"settings must be an HBSettings (got {settings!r})")
+    if not isinstance(options, PointOptions):
+        raise InputError(f"options must be a PointOptions (got {options!r})")
     if not is_real(omega) or not math.isfinite(omega) or omega <= 0:
         raise InputError(f"omega must be a finite number > 0 (got {omega!r})")
     hb = build_residual(model, settings)
@@ -151,7 +167,12 @@ def solve_point(model: Model, omega: float, settings: HBSettings = HBSettings(),
         return sol
 
     if initial is not None:
-        initial = np.asarray(initial, dtype=float).ravel()
+        try:
+            initial = np.asarray(initial, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise InputError(f"initial must be an array of numbers (got {initial!r})") from None
+        if not np.all(np.isfinite(initial)):
+            raise InputError("initial must be finite")
         if initial.size != hb.nvar:
             raise InputError(f"initial guess must have {hb.nvar} entries (got {initial.size})")
         sol = record(_solver(hb, options.newton).solve(initial, wps), "given guess")

@@ -35,6 +35,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -113,6 +114,8 @@ def save_response(response: FrequencyResponse, directory: str | Path) -> list[Pa
 
     Returns the two paths. See the module docstring for the layout.
     """
+    if not isinstance(response, FrequencyResponse):
+        raise InputError(f"response must be a FrequencyResponse (got {type(response).__name__})")
     directory = Path(directory)
     w_r = response.reference_frequency
     ndof = max([response.model.ndof] + [b.model.ndof for b in response.branches])
@@ -210,6 +213,9 @@ def load_response(directory: str | Path) -> FrequencyResponse:
     different format version.
     """
     directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise InputError(f"{directory} is a file, not a results folder (the folder written by "
+                         "clearance-hbm frf --out)")
     if not directory.is_dir():
         raise InputError(f"results directory {directory} does not exist")
     json_path, csv_path = directory / JSON_NAME, directory / CSV_NAME
@@ -260,10 +266,14 @@ def _settings(d: dict[str, Any]) -> HBSettings:
 
 
 def _float(text: str, what: str) -> float:
+    """A finite number of sane size; the row and column named otherwise."""
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise InputError(f"{what}: {text!r} is not a number") from None
+    if not math.isfinite(value) or abs(value) > 1e12:
+        raise InputError(f"{what}: {text!r} is not a finite number of magnitude <= 1e12")
+    return value
 
 
 def _stable(text: str, what: str) -> bool | None:
@@ -283,6 +293,14 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
              csv_path: Path) -> FrequencyResponse:
     model = model_from_dict(meta["model"])
     vary = str(meta.get("vary", "omega"))
+    w_r = meta.get("reference_frequency")
+    if not isinstance(w_r, (int, float)) or isinstance(w_r, bool) or not math.isfinite(w_r) \
+            or w_r <= 0:
+        raise InputError(f"response.json: reference_frequency must be a finite number > 0 "
+                         f"(got {w_r!r})")
+    tol = meta.get("options", {}).get("tol", 1e-10)
+    if not isinstance(tol, (int, float)) or not math.isfinite(tol) or tol <= 0:
+        raise InputError(f"response.json: options.tol must be a finite number > 0 (got {tol!r})")
     col = {name: k for k, name in enumerate(header)}
     if vary != "omega" and vary not in col:
         raise InputError(f"{csv_path.name} lacks the column {vary!r} of its parameter curve")
@@ -310,7 +328,7 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
             if row[col["branch"]] != str(bm["index"]):
                 raise InputError(f"{where} belongs to branch {row[col['branch']]!r}, expected "
                                  f"{bm['index']}")
-            points.append(_point(row, col, mu_count, coef_cols, b_model.ndof, where, vary))
+            points.append(_point(row, col, mu_count, coef_cols, b_model.ndof, where, vary, tol))
             r += 1
         n_special = int(bm["special_points"])
         branches.append(Branch(
@@ -332,20 +350,33 @@ def _rebuild(meta: dict[str, Any], header: list[str], rows: list[list[str]],
 
 
 def _point(row: list[str], col: dict[str, int], mu_count: int, coef_cols: list[str],
-           ndof: int, where: str, vary: str = "omega") -> BranchPoint:
+           ndof: int, where: str, vary: str = "omega", tol: float = 1e-10) -> BranchPoint:
     mu = []
     for k in range(1, mu_count + 1):
         re, im = row[col[f"mu{k}_re"]], row[col[f"mu{k}_im"]]
         if re == "" and im == "":
             break
         mu.append(complex(_float(re, where), _float(im, where)))
-    coef = np.array([_float(row[col[c]], where) for c in coef_cols]).reshape(ndof, -1)
+    coef = np.array([_float(row[col[c]], f"{where}, column {c}")
+                     for c in coef_cols]).reshape(ndof, -1)
+    omega = _float(row[col["omega"]], f"{where}, column omega")
+    if omega <= 0:
+        raise InputError(f"{where}, column omega: {omega!r} must be > 0")
+    residual = _float(row[col["residual"]], f"{where}, column residual")
+    if not 0 <= residual <= tol:
+        raise InputError(f"{where}, column residual: {residual:g} is above the tolerance "
+                         f"{tol:g} the result was computed to (not a solution)")
+    try:
+        iterations = int(row[col["iterations"]])
+    except ValueError:
+        raise InputError(f"{where}, column iterations: {row[col['iterations']]!r} is not an "
+                         "integer") from None
     return BranchPoint(
-        omega=_float(row[col["omega"]], where), coefficients=coef,
+        omega=omega, coefficients=coef,
         multipliers=np.array(mu, dtype=complex) if mu else None,
         stable=_stable(row[col["stable"]], where),
-        iterations=int(row[col["iterations"]]), residual=_float(row[col["residual"]], where),
-        parameter=None if vary == "omega" else _float(row[col[vary]], where))
+        iterations=iterations, residual=residual,
+        parameter=None if vary == "omega" else _float(row[col[vary]], f"{where}, column {vary}"))
 
 
 def _special(d: dict[str, Any]) -> SpecialPoint:

@@ -97,6 +97,8 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
                       options: ShootingOptions = ShootingOptions(),
                       points: list[tuple[int, int]] | None = None) -> list[ValidationRow]:
     """Shoot from every sampled point and compare (see the module docstring)."""
+    if not isinstance(response, FrequencyResponse):
+        raise InputError(f"response must be a FrequencyResponse (got {type(response).__name__})")
     if not response.branches or not any(len(b) for b in response.branches):
         raise InputError("the response has no branch points to validate")
     w_r = response.reference_frequency

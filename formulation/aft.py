@@ -10,7 +10,9 @@ order as
     integral - h sum_i g(tau_i) = (h^2 / 2) [g'] B2(theta),   B2(theta) = theta^2 - theta + 1/6,
 
 [g'] = (1 - alpha) |x'(tau*)| phi_k(tau*) the jump of the integrand's slope (phi_k = 1, cos k tau or
-sin k tau; a crossing of -b_minus enters with the opposite sign). The error is O(h^2) and, worse
+sin k tau; a crossing of -b_minus enters with the opposite sign). A one-sided contact has one
+transition level (``Clearance.transitions``), so one set of crossings and terms; its infinite
+side contributes nothing, and its input to the map is not used. The error is O(h^2) and, worse
 for path following, it jumps every time a crossing passes a sample, so the uncorrected residual
 is only piecewise smooth in the coefficients and its solution curves zig-zag in w wherever they
 run steeply (the narrow overhangs of super-harmonic resonances; at N = 256 such a zig-zag shows
@@ -37,24 +39,31 @@ _MAPS: dict[tuple, ca.Function] = {}
 def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
                  kink_correction: bool = True) -> ca.Function:
     """(u, alpha, b_plus, b_minus) -> Gamma^+ f(Gamma u) [and its Jacobian in u]; built once per
-    law type and discretisation. ``kink_correction`` applies to the exact law only."""
+    law type and discretisation. ``kink_correction`` applies to the exact law only. For a
+    one-sided contact the infinite side's input is not used (pass inf)."""
     correct = bool(kink_correction) and clearance.exact
-    key = (clearance.sharpness, H, N, jacobian, correct)
+    side = clearance.one_sided
+    key = (clearance.sharpness, H, N, jacobian, correct) + ((side,) if side else ())
     if key not in _MAPS:
         G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
         u = ca.MX.sym("u", fourier.size(H))
         alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
         x = ca.mtimes(G, u)
         g = ca.mtimes(Gp, clearance.force(x, alpha, bp, bm))
+        levels = _levels(side, bp, bm)
         if correct:
-            kink, dkink = _kink_terms(u, x, alpha, bp, bm, H, N, jacobian)
+            kink, dkink = _kink_terms(u, x, alpha, levels, H, N, jacobian)
             g = g + kink
         outs, names = [g], ["g"]
         if jacobian:
             if correct:
                 # written out (Eq. 19 plus the kink terms' derivative): CasADi's own derivative
                 # of the kink terms costs ten times the residual
-                slope = alpha + (1.0 - alpha) * ((x > bp) + (x < -bm))
+                if side is None:
+                    outside = (x > bp) + (x < -bm)
+                else:
+                    outside = (x > bp) if side == "plus" else (x < -bm)
+                slope = alpha + (1.0 - alpha) * outside
                 dg = dkink(slope)
             else:
                 dg = ca.jacobian(g, u)
@@ -64,13 +73,24 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
     return _MAPS[key]
 
 
-def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, N: int,
-                jacobian: bool) -> tuple[ca.MX, Callable[[ca.MX], ca.MX] | None]:
+def _levels(side: str | None, bp: ca.MX, bm: ca.MX) -> tuple[tuple[ca.MX, float], ...]:
+    """(level, orientation) of the transitions of a law: +b_plus (second stage above, +1) and
+    -b_minus (below, -1); only the finite one of a one-sided contact."""
+    upper, lower = (bp, 1.0), (-bm, -1.0)
+    if side is None:
+        return upper, lower
+    return (upper,) if side == "plus" else (lower,)
+
+
+def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, float], ...],
+                H: int, N: int, jacobian: bool
+                ) -> tuple[ca.MX, Callable[[ca.MX], ca.MX] | None]:
     """The Euler-Maclaurin correction of every transition crossing (module docstring) and, if
     asked, a function slope -> the whole map's Jacobian in u, Gamma^+ diag(slope) Gamma plus
     the correction's derivative (assembled in one trigonometric-sum product).
 
-    Per level L (orientation sigma, sign in f): q = sigma (x - L) > 0 is the second stage.
+    Per level L of ``levels`` (orientation sigma, sign in f): q = sigma (x - L) > 0 is the
+    second stage.
     Local part, per sample interval i with a crossing at theta = q_i / (q_i - q_(i+1)):
     (h^2/2) J theta (theta - 1) phi(tau*), J = |x_(i+1) - x_i| / h, phi(tau*) interpolated
     linearly. Global part: (h^2/12) sum J phi(tau*) = -(h^2/12) int H(q) (q phi)'' dtau, with the
@@ -96,7 +116,7 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, bp: ca.MX, bm: ca.MX, H: int, 
     wtot = 0  # global part: trapezoid weights, signed, summed over the levels
     qs = [0, 0, 0]  # signed q'', q', q weighted by wtot (for the value)
     glob = {(m, p): 0 for m in range(3) for p in range(4)}  # its Jacobian weights
-    for level, sigma in ((bp, 1.0), (-bm, -1.0)):
+    for level, sigma in levels:
         sgn = sigma  # f = alpha x + (1 - alpha) [ramp(x - b_plus) - ramp(-x - b_minus)]
         s, s_next = x - level, x_next - level
         q, q_next = sigma * s, sigma * s_next

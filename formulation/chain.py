@@ -55,7 +55,9 @@ class Damper:
 
 @dataclass(frozen=True)
 class ClearanceSpring:
-    """Clearance element K f_s(u) (Eq. 1) between inertias i and j (None: ground)."""
+    """Clearance element K f_s(u) (Eq. 1) between inertias i and j (None: ground); with a
+    one-sided law (one gap inf, :class:`~formulation.clearance.Clearance`) it is a stop, whose
+    parameters are K, alpha and the finite gap only."""
 
     i: int
     j: int | None
@@ -235,8 +237,7 @@ class TorsionalChain:
     def structure_key(self) -> tuple:
         conns = tuple(
             (type(e).__name__, e.i, e.j,
-             (e.clearance.is_symmetric, e.clearance.sharpness)
-            if isinstance(e, ClearanceSpring) else None)
+             e.clearance.structure() if isinstance(e, ClearanceSpring) else None)
             for e in self.connections)
         torques = tuple((t.at, t.excitation.orders) for t in self.torques)
         return ("chain", len(self.inertias), conns, torques)

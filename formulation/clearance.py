@@ -7,6 +7,17 @@ at the transitions. Written with |.| this is d + (1 - alpha)(|d - b| - |d + b|)/
 Eq. 1), and the sign function inside |x| = x sgn(x) (Eq. 2) is what the optional smoothing
 regularises: sgn(x) ~ tanh(sharpness x).
 
+One-sided contact (a stop): one gap infinite, ``b_minus = inf`` or ``b_plus = inf``. That side has
+no transition at all, so its term is absent from the law (not a far transition: no event, no kink
+correction, no parameter), and the other gap may be 0 (a stop touching at rest) or any positive
+value:
+
+    f_s(d) = alpha d + (1 - alpha) max(d - b_plus, 0)      (b_minus = inf, contact above b_plus)
+    f_s(d) = alpha d + (1 - alpha) min(d + b_minus, 0)     (b_plus = inf, contact below -b_minus)
+
+A preloaded stop is a stop with b = 0 and a mean torque pressing into it; a negative gap is
+refused. NLvib's unilateral spring k_c max(q - g, 0) is K = k_c, alpha = 0, b_plus = g.
+
 The same law is given twice, as a CasADi expression (for the harmonic-balance residual and its
 automatic Jacobians) and as numpy (for the time-domain simulation and post-processing), so that
 both methods integrate the same element.
@@ -14,13 +25,23 @@ both methods integrate the same element.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from .errors import InputError, check_nonnegative, check_positive
+from .errors import InputError, check_finite, check_nonnegative, check_positive
+
+#: the sides of a one-sided contact: the side where the contact is (the other gap is infinite)
+SIDES = ("plus", "minus")
+
+
+def _is_inf(value: Any) -> bool:
+    """+inf (a real number, not a string), the gap of a side without a transition."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and value == math.inf
 
 
 @dataclass(frozen=True)
@@ -30,8 +51,9 @@ class Clearance:
     Parameters
     ----------
     alpha : stiffness ratio of the first stage (inside the clearance), >= 0.
-    b_plus, b_minus : positive and negative transitions, both > 0 (the stage boundaries are
-        +b_plus and -b_minus).
+    b_plus, b_minus : positive and negative transitions (the stage boundaries are +b_plus and
+        -b_minus): both finite and > 0 for a two-sided clearance; one of them ``math.inf`` for a
+        one-sided contact (no transition on that side), the other then finite and >= 0.
     sharpness : ``None`` for the exact piecewise law (default); a positive number selects the
         regularised sign sgn(x) ~ tanh(sharpness * x) (Eq. 2 discussion). Larger is sharper.
     """
@@ -43,8 +65,22 @@ class Clearance:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "alpha", check_nonnegative("alpha", self.alpha))
-        object.__setattr__(self, "b_plus", check_positive("b_plus", self.b_plus))
-        object.__setattr__(self, "b_minus", check_positive("b_minus", self.b_minus))
+        plus_inf, minus_inf = _is_inf(self.b_plus), _is_inf(self.b_minus)
+        if plus_inf and minus_inf:
+            raise InputError("b_plus and b_minus are both inf: no contact on either side "
+                             "(a linear spring is a Spring)")
+        if plus_inf or minus_inf:  # one-sided: the finite gap may be 0 (a stop at rest)
+            name = "b_minus" if plus_inf else "b_plus"
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)) + 0.0)
+            object.__setattr__(self, "b_plus" if plus_inf else "b_minus", math.inf)
+        else:
+            for name in ("b_plus", "b_minus"):
+                value = check_finite(name, getattr(self, name))
+                if value <= 0.0:
+                    hint = ("; a gap of 0 is only for a one-sided contact (the other gap inf)"
+                            if value == 0.0 else "")
+                    raise InputError(f"{name} must be > 0 (got {value:g}){hint}")
+                object.__setattr__(self, name, value)
         if self.sharpness is not None:
             object.__setattr__(self, "sharpness", check_positive("sharpness", self.sharpness))
 
@@ -54,9 +90,54 @@ class Clearance:
         b = check_positive("b", b)
         return cls(alpha=alpha, b_plus=b, b_minus=b, sharpness=sharpness)
 
+    @classmethod
+    def stop(cls, alpha: float, gap: float, side: str = "plus",
+             sharpness: float | None = None) -> "Clearance":
+        """One-sided contact: a transition at +gap (``side="plus"``) or -gap (``"minus"``)
+        only, gap >= 0; the other side is infinitely far."""
+        if side not in SIDES:
+            raise InputError(f"side must be 'plus' or 'minus' (got {side!r})")
+        gap = check_nonnegative("gap", gap)
+        if side == "plus":
+            return cls(alpha, gap, math.inf, sharpness)
+        return cls(alpha, math.inf, gap, sharpness)
+
     @property
     def is_symmetric(self) -> bool:
         return self.b_plus == self.b_minus
+
+    @property
+    def one_sided(self) -> str | None:
+        """``"plus"`` (contact above b_plus only), ``"minus"`` (below -b_minus only) or None
+        (two-sided)."""
+        if math.isinf(self.b_minus):
+            return "plus"
+        if math.isinf(self.b_plus):
+            return "minus"
+        return None
+
+    @property
+    def transitions(self) -> tuple[tuple[int, float], ...]:
+        """(side, level) of every transition the motion can cross: (+1, b_plus) and/or
+        (-1, -b_minus); a one-sided contact has one."""
+        side = self.one_sided
+        out = []
+        if side != "minus":
+            out.append((1, self.b_plus))
+        if side != "plus":
+            out.append((-1, -self.b_minus))
+        return tuple(out)
+
+    @property
+    def gap_scale(self) -> float:
+        """The largest finite gap, a displacement scale of the law (0 for a stop at rest, which
+        has none of its own)."""
+        return max(abs(level) for _, level in self.transitions)
+
+    def structure(self) -> tuple:
+        """What of the law changes the structure of its residual (not its values)."""
+        key = (self.is_symmetric, self.sharpness)
+        return key if self.one_sided is None else key + ("one-sided " + self.one_sided,)
 
     @property
     def exact(self) -> bool:
@@ -68,6 +149,7 @@ class Clearance:
 
         ``alpha``, ``b_plus``, ``b_minus`` default to the element's values; the residual builder
         passes CasADi symbols instead so that the parameters can be varied and differentiated.
+        The infinite side of a one-sided contact has no term, and its argument is not used.
         """
         alpha = self.alpha if alpha is None else alpha
         b_plus = self.b_plus if b_plus is None else b_plus
@@ -76,11 +158,19 @@ class Clearance:
             isinstance(v, (ca.SX, ca.MX)) for v in (alpha, b_plus, b_minus)
         )
         absval = self._abs_casadi if symbolic else self._abs_numpy
-        upper = d - b_plus
-        lower = d + b_minus
         # max(x, 0) = (x + |x|)/2 and min(x, 0) = (x - |x|)/2: one |.| per transition, which is
         # where the optional regularisation of sgn enters.
-        outside = 0.5 * (upper + absval(upper)) + 0.5 * (lower - absval(lower))
+        side = self.one_sided
+        if side is None:
+            upper = d - b_plus
+            lower = d + b_minus
+            outside = 0.5 * (upper + absval(upper)) + 0.5 * (lower - absval(lower))
+        elif side == "plus":
+            upper = d - b_plus
+            outside = 0.5 * (upper + absval(upper))
+        else:
+            lower = d + b_minus
+            outside = 0.5 * (lower - absval(lower))
         return alpha * d + (1.0 - alpha) * outside
 
     def potential(self, d: float) -> float:
@@ -97,6 +187,11 @@ class Clearance:
         def dabs(x: np.ndarray) -> np.ndarray:
             t = np.tanh(s * x)
             return t + s * x * (1.0 - t * t)
+        side = self.one_sided
+        if side == "plus":
+            return self.alpha + (1.0 - self.alpha) * 0.5 * (1.0 + dabs(d - self.b_plus))
+        if side == "minus":
+            return self.alpha + (1.0 - self.alpha) * 0.5 * (1.0 - dabs(d + self.b_minus))
         upper, lower = d - self.b_plus, d + self.b_minus
         return self.alpha + (1.0 - self.alpha) * (
             0.5 * (1.0 + dabs(upper)) + 0.5 * (1.0 - dabs(lower))
@@ -123,6 +218,9 @@ class Clearance:
 
     def stage_law(self, stage: int) -> tuple[float, float]:
         """(slope, offset) of the linear law f = slope d + offset in a stage (exact law)."""
+        if (stage, self.one_sided) in ((1, "minus"), (-1, "plus")):
+            raise InputError(f"stage {stage} does not exist: this contact is one-sided "
+                             f"({self.one_sided})")
         if stage == 1:
             return 1.0, -(1.0 - self.alpha) * self.b_plus
         if stage == -1:
@@ -132,9 +230,14 @@ class Clearance:
         raise InputError(f"stage must be -1, 0 or 1 (got {stage})")
 
     def parameter_values(self) -> dict[str, float]:
-        """The element's variable parameters; a symmetric clearance has one ``b``."""
+        """The element's variable parameters; a symmetric clearance has one ``b``, a one-sided
+        contact only its finite gap (``b_plus`` or ``b_minus``)."""
         values = {"alpha": self.alpha}
-        if self.is_symmetric:
+        if self.one_sided == "plus":
+            values["b_plus"] = self.b_plus
+        elif self.one_sided == "minus":
+            values["b_minus"] = self.b_minus
+        elif self.is_symmetric:
             values["b"] = self.b_plus
         else:
             values["b_plus"] = self.b_plus
@@ -148,17 +251,27 @@ class Clearance:
             raise InputError(f"unknown clearance parameter(s): {', '.join(sorted(unknown))}")
         alpha = values.get("alpha", self.alpha)
         if "b" in values:
-            return Clearance(alpha, values["b"], values["b"], self.sharpness)
-        return Clearance(
+            b = check_positive("b", values["b"])  # named as given, not as b_plus
+            return Clearance(alpha, b, b, self.sharpness)
+        out = Clearance(
             alpha,
             values.get("b_plus", self.b_plus),
             values.get("b_minus", self.b_minus),
             self.sharpness,
         )
+        if out.one_sided != self.one_sided:  # the parameters (and the residual) would change
+            raise InputError("a gap of inf changes a two-sided clearance into a one-sided "
+                             "contact; build the model with it instead")
+        return out
 
     def symbolic_law(self, p: dict[str, Any], prefix: str = "") -> tuple[Any, Any, Any]:
-        """(alpha, b_plus, b_minus) looked up in a dict of symbols with an optional name prefix."""
+        """(alpha, b_plus, b_minus) looked up in a dict of symbols with an optional name prefix;
+        the infinite side of a one-sided contact is the number inf (it has no symbol)."""
         alpha = p[prefix + "alpha"]
+        if self.one_sided == "plus":
+            return alpha, p[prefix + "b_plus"], math.inf
+        if self.one_sided == "minus":
+            return alpha, math.inf, p[prefix + "b_minus"]
         if self.is_symmetric:
             b = p[prefix + "b"]
             return alpha, b, b

@@ -39,7 +39,14 @@ class Excitation:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mean", check_finite("mean torque", self.mean))
+        if isinstance(self.harmonics, (str, bytes)) or not hasattr(self.harmonics, "__iter__"):
+            raise InputError(f"excitation harmonics must be a sequence of Harmonic (got "
+                             f"{self.harmonics!r})")
         object.__setattr__(self, "harmonics", tuple(self.harmonics))
+        bad = [h for h in self.harmonics if not isinstance(h, Harmonic)]
+        if bad:
+            raise InputError(f"excitation harmonics must be Harmonic(amplitude, order, phase) "
+                             f"objects (got {bad[0]!r})")
         orders = [h.order for h in self.harmonics]
         if len(set(orders)) != len(orders):
             raise InputError(f"excitation harmonic orders must be distinct (got {orders})")

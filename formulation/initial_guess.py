@@ -99,7 +99,7 @@ def subharmonic_seeds(model: Model, guess: np.ndarray, settings: HBSettings) -> 
         return []
     eq = numeric_equations(model)
     size = settings.size
-    scale = max([max(c.b_plus, c.b_minus) for c in eq.couplings] + [1e-3])
+    scale = max([c.clearance.gap_scale for c in eq.couplings] + [1e-3])
     selector = model.output_selector()
     direction = selector / float(selector @ selector)
     seeds = []

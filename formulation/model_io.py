@@ -7,7 +7,7 @@ Three kinds, chosen by ``model``:
     K = 1.0                 # default 1
     C = 0.05                # or zeta = 0.025
     alpha = 0.25
-    b = 0.1745              # or b_plus and b_minus
+    b = 0.1745              # or b_plus and b_minus; one of them inf for a one-sided contact
     sharpness = 200.0       # optional: regularised sign instead of the exact law
     Tm = 0.05               # or Fm = T_m/I
     Tp = 0.01               # or Fp = T_p/I; phase phi (default 0)
@@ -26,6 +26,16 @@ Three kinds, chosen by ``model``:
     [[damper]]     between = [0, "ground"]  c = 0.1
     [[torque]]     at = 0  mean = 0.2  amplitude = 1.1  (order, phase; or [[torque.harmonic]])
     connection_order = ["clutch", "clutch_damping", "spline"]   # optional, see below
+
+A one-sided contact (a stop) has no transition on one side: its gap there is TOML's own
+infinity, written bare (``inf``, not the string ``"inf"``), and the other gap is >= 0 (0: a stop
+touching at rest; a preload is a mean torque pressing into it). NLvib's unilateral spring
+k_c max(q - 1, 0) from inertia 0 to the ground::
+
+    [[clearance]]  between = [0, "ground"]  K = 100.0  alpha = 0.0  b_plus = 1.0  b_minus = inf
+
+Its parameters are K, alpha and the finite gap only (``clearance0.b_plus``); see
+``clearance_hbm/examples/nlvib_ex03.toml``.
 
 The connections are built springs first, then dampers, then clearances, unless
 ``connection_order`` (every connection's name once) gives their order in the model; that order
@@ -73,7 +83,18 @@ def load_model(path: str | Path):
         raise InputError(f"{path}: {exc}") from None
 
 
+def _tables(d: dict, key: str, where: str) -> list[dict]:
+    """An array of tables ([[key]] in TOML), checked: not a number, not a list of numbers."""
+    value = d.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+        raise InputError(f"{where}: '{key}' must be an array of tables ([[{key}]] sections, "
+                         f"got {value!r})")
+    return value
+
+
 def model_from_dict(data: dict[str, Any]):
+    if not isinstance(data, dict):
+        raise InputError(f"a model description must be a table (a dict; got {data!r})")
     kind = data.get("model")
     builders = {"sdof": _sdof, "two_dof": _two_dof, "chain": _chain}
     if kind not in builders:
@@ -105,6 +126,21 @@ def _either(table: dict, a: str, b: str, where: str) -> str:
     return a if a in table else b
 
 
+def _gap(table: dict, key: str, where: str) -> float:
+    """A gap: a number, or TOML's bare inf for a side without a transition."""
+    if key not in table:
+        raise InputError(f"{where} needs '{key}' (inf for a one-sided contact without a "
+                         "transition on that side)")
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: '{key}' must be a number, or inf without quotes for a "
+                         f"one-sided contact (got {value!r})")
+    value = float(value)
+    if math.isnan(value) or value == -math.inf:
+        raise InputError(f"{where}: '{key}' must be a number >= 0 or inf (got {value})")
+    return value
+
+
 def _clearance(table: dict, where: str) -> Clearance:
     sharp = table.get("sharpness")
     sharp = None if sharp is None else _number(table, "sharpness", where)
@@ -112,9 +148,15 @@ def _clearance(table: dict, where: str) -> Clearance:
     if "b" in table:
         if "b_plus" in table or "b_minus" in table:
             raise InputError(f"{where}: give 'b' or 'b_plus'/'b_minus', not both")
+        if table["b"] == math.inf:
+            raise InputError(f"{where}: 'b' = inf leaves no contact on either side; a one-sided "
+                             "contact is b_plus = GAP, b_minus = inf (or the other way round)")
         return Clearance.symmetric(alpha, _number(table, "b", where), sharp)
-    return Clearance(alpha, _number(table, "b_plus", where), _number(table, "b_minus", where),
-                     sharp)
+    try:
+        return Clearance(alpha, _gap(table, "b_plus", where), _gap(table, "b_minus", where),
+                         sharp)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
 
 
 def _harmonics(table: dict, where: str, amp_key: str = "Tp", phase_key: str = "phi",
@@ -123,7 +165,7 @@ def _harmonics(table: dict, where: str, amp_key: str = "Tp", phase_key: str = "p
     if amp_key in table:
         out.append(Harmonic(scale * _number(table, amp_key, where), 1,
                             _number(table, phase_key, where, 0.0)))
-    for k, h in enumerate(table.get("harmonic", [])):
+    for k, h in enumerate(_tables(table, "harmonic", where)):
         w = f"{where} harmonic {k + 1}"
         if not isinstance(h, dict):
             raise InputError(f"{w} must be a table")
@@ -197,23 +239,26 @@ def _chain(d: dict) -> TorsionalChain:
     if not isinstance(inertias, list) or not inertias:
         raise InputError(f"{where} needs 'inertias', a list of positive numbers")
     inertias = tuple(_number({"inertia": v}, "inertia", where) for v in inertias)
-    names = tuple(str(n) for n in d.get("inertia_names", ()))
+    names = d.get("inertia_names", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise InputError(f"{where}: 'inertia_names' must be a list of strings (got {names!r})")
+    names = tuple(names)
     conns: list = []
-    for k, t in enumerate(d.get("spring", [])):
+    for k, t in enumerate(_tables(d, "spring", where)):
         w = f"spring {k + 1}"
         _check_keys(t, {"name", "between", "k"}, w)
         conns.append(Spring(*_between(t, w), _number(t, "k", w), name=t.get("name", "")))
-    for k, t in enumerate(d.get("damper", [])):
+    for k, t in enumerate(_tables(d, "damper", where)):
         w = f"damper {k + 1}"
         _check_keys(t, {"name", "between", "c"}, w)
         conns.append(Damper(*_between(t, w), _number(t, "c", w), name=t.get("name", "")))
-    for k, t in enumerate(d.get("clearance", [])):
+    for k, t in enumerate(_tables(d, "clearance", where)):
         w = f"clearance {k + 1}"
         _check_keys(t, {"name", "between", "K"} | _CLEARANCE_KEYS, w)
         conns.append(ClearanceSpring(*_between(t, w), _number(t, "K", w), _clearance(t, w),
                                      name=t.get("name", "")))
     torques = []
-    for k, t in enumerate(d.get("torque", [])):
+    for k, t in enumerate(_tables(d, "torque", where)):
         w = f"torque {k + 1}"
         _check_keys(t, {"name", "at", "mean", "amplitude", "phase", "order", "harmonic"}, w)
         at = t.get("at")

@@ -94,8 +94,7 @@ class SdofModel:
         return values
 
     def structure_key(self) -> tuple:
-        return ("sdof", self.clearance.is_symmetric, self.clearance.sharpness,
-                self.excitation.orders)
+        return ("sdof",) + self.clearance.structure() + (self.excitation.orders,)
 
     def equations(self, p: Mapping[str, Any]) -> Equations:
         alpha, bp, bm = self.clearance.symbolic_law(p)

@@ -33,6 +33,7 @@ from . import fourier
 from .aft import harmonic_map
 from .equations import Equations, Model, column, symbols
 from .errors import InputError, check_int
+from .resources import check_memory
 
 
 @dataclass(frozen=True)
@@ -276,6 +277,7 @@ def build_residual(model: Model, settings: HBSettings = HBSettings()) -> Harmoni
     key = residual_key(model, settings)
     hb = _CACHE.get(key)
     if hb is None:
+        check_memory(settings.harmonics, settings.samples)
         hb = _CACHE[key] = HarmonicBalance(model, settings)
         hb.key = key
         while len(_CACHE) > CACHE_SIZE:

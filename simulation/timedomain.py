@@ -110,8 +110,9 @@ class _System:
         self.couplings = eq.couplings
         self.exact = [i for i, c in enumerate(eq.couplings) if c.clearance.exact]
         self.smooth = [i for i, c in enumerate(eq.couplings) if not c.clearance.exact]
-        bounds = [max(c.b_plus, c.b_minus) for c in eq.couplings]
-        self.xscale = max(bounds) if bounds else 1.0
+        # (a one-sided contact's infinite side is no scale; a stop at rest, gap 0, has none)
+        bounds = [c.clearance.gap_scale for c in eq.couplings]
+        self.xscale = max(bounds) if bounds and max(bounds) > 0.0 else 1.0
         # The state's natural scale D: displacements by the largest transition, velocities by
         # that times w. Phi is integrated as Phi D, whose columns are responses to perturbations
         # of one scale unit and so take the state's own absolute tolerance.
@@ -293,7 +294,8 @@ def _transition_events(system: _System, stages: tuple[int, ...], y: np.ndarray
         cp = system.couplings[i]
         w = cp.selector
         u = w @ y[:n]
-        slack = 16 * _EPS * max(cp.b_plus, cp.b_minus, abs(u))
+        slack = 16 * _EPS * max(cp.clearance.gap_scale or system.xscale, abs(u))
+        sides = {side for side, _ in cp.clearance.transitions}  # one for a one-sided contact
         if s == 0:
             edges = [(max(cp.b_plus, u + slack), 1.0, 1), (min(-cp.b_minus, u - slack), -1.0, -1)]
         elif s == 1:
@@ -301,7 +303,9 @@ def _transition_events(system: _System, stages: tuple[int, ...], y: np.ndarray
         else:
             edges = [(max(-cp.b_minus, u + slack), 1.0, -1)]
         for edge, direction, side in edges:
-            out.append((_event(lambda t, y, w=w, e=edge: w @ y[:n] - e, True, direction), k, side))
+            if side in sides:
+                out.append((_event(lambda t, y, w=w, e=edge: w @ y[:n] - e, True, direction),
+                            k, side))
     return out
 
 

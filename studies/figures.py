@@ -76,14 +76,12 @@ def draw_sweep(ax, sweep: SimulationSweep, quantity: str, label: str | None = No
 
 
 def draw_transitions(ax, b_plus: float, b_minus: float | None = None) -> None:
-    """The stage transitions +b and -b, dash-dotted grey, labelled at the right."""
-    b_minus = b_plus if b_minus is None else b_minus
-    for level, name in ((b_plus, "+b"), (-b_minus, "-b")):
-        ax.axhline(level, color="0.5", lw=0.8, ls="-.")
-        # clipped: a label of a level outside the y-limits would push tight_layout around
-        ax.annotate(name, (0.999, level), xycoords=("axes fraction", "data"),
-                    textcoords="offset points", xytext=(4, -3), fontsize=8, color="0.4",
-                    annotation_clip=True)
+    """The stage transitions +b and -b (a symmetric or asymmetric clearance), as every plot of
+    the package draws them (:func:`clearance_hbm.plots.draw_transitions`)."""
+    from clearance_hbm.plots import draw_transitions as draw
+    from formulation.clearance import Clearance
+
+    draw(ax, Clearance(1.0, b_plus, b_plus if b_minus is None else b_minus))
 
 
 def finish_axes(ax, quantity: str | None = None, xlabel: bool = True, legend: bool = True,
@@ -123,7 +121,9 @@ def extremes_figure(curves: Sequence[Curve], sweeps: Sequence[SimulationSweep], 
             draw_hbm(ax, c.response, q, c.label, c.style, c.colour, lw=c.lw, periods=c.periods)
         for s in sweeps:
             draw_sweep(ax, s, q)
-        draw_transitions(ax, clearance.b_plus, clearance.b_minus)
+        from clearance_hbm.plots import draw_transitions as draw
+
+        draw(ax, clearance)
         finish_axes(ax, q, xlabel=ax is axes[-1], legend=ax is axes[0])
     axes[0].set_title(title, fontsize=10)
     return fig, axes
