@@ -132,7 +132,12 @@ def _curve_options(p: argparse.ArgumentParser) -> None:
                    dest="no_branch_switching",
                    help="do not switch onto period-doubled branches at period doublings")
     p.add_argument("--no-stability", action="store_true",
-                   help="skip Hill's method (and the period doublings it finds)")
+                   help="skip stability (and the period doublings it finds)")
+    p.add_argument("--stability", choices=("hill", "monodromy", "both"), default="hill",
+                   dest="stability_method",
+                   help="Floquet multipliers by Hill's method (default), by the monodromy of "
+                        "the HBM orbit (exact for the piecewise-linear law), or both (the "
+                        "monodromy decides; disagreements are reported)")
     p.add_argument("--max-period", type=_integer, default=4,
                    help="largest period (in excitation periods) reached by switching")
     p.add_argument("--max-step", type=_finite, default=None,
@@ -229,6 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     point.add_argument("--method", choices=("newton", "kinsol"), default="newton",
                        help="CasADi rootfinder plugin")
     point.add_argument("--max-iter", type=_integer, default=50, help="Newton iterations per try")
+    point.add_argument("--initial", metavar="FILE",
+                       help="start Newton from these coefficients (the JSON of point --json, "
+                            "a JSON list, or numbers in a text file) to pick one of several "
+                            "coexisting solutions")
     point.add_argument("--no-fallback", action="store_true",
                        help="Newton from the initial guess only: no amplitude homotopy, no "
                             "simulated guess, no IPOPT least squares")
@@ -353,6 +362,32 @@ def _plot(path: str, t, series: dict, model, title: str) -> None:
     print(f"plot written to {out}", file=sys.stderr)
 
 
+def _read_coefficients(path: str, size: int):
+    """Coefficients for --initial: the "coefficients" of a JSON object (point --json writes
+    one), a JSON list, or whitespace / comma separated numbers."""
+    import numpy as np
+
+    try:
+        text = open(path).read()
+    except OSError as exc:
+        raise InputError(f"--initial {path}: cannot be read ({exc.strerror})") from None
+    try:
+        data = json.loads(text)
+        if isinstance(data, dict):
+            data = data.get("coefficients")
+        values = np.asarray(data, dtype=float).ravel()
+    except (json.JSONDecodeError, TypeError, ValueError):
+        try:
+            values = np.array([float(v) for v in re.split(r"[\s,]+", text.strip()) if v])
+        except ValueError:
+            raise InputError(f"--initial {path}: not JSON coefficients nor a list of numbers"
+                             ) from None
+    if values.size != size or not np.all(np.isfinite(values)):
+        raise InputError(f"--initial {path}: needs {size} finite coefficients for this model "
+                         f"and --harmonics (got {values.size})")
+    return values
+
+
 def run_point(args: argparse.Namespace) -> int:
     from clearance_hbm.point import HOMOTOPY, PointOptions, solve_point
     from continuation.newton import NewtonOptions
@@ -362,13 +397,15 @@ def run_point(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
     omega, omega_rad = _omega(args, model)
+    initial = None if args.initial is None else _read_coefficients(
+        args.initial, model.ndof * settings.size)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sol = solve_point(model, omega_rad, settings, PointOptions(
             NewtonOptions(method=args.method, max_iter=args.max_iter,
                           fallback=not args.no_fallback),
             homotopy=None if args.no_fallback else HOMOTOPY,
-            simulation_guess=not args.no_fallback))
+            simulation_guess=not args.no_fallback), initial)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     data = {"omega": omega, "omega_unit": args.omega_unit, **sol.as_dict(), "message": sol.message}
@@ -451,6 +488,7 @@ def _frf_options(args: argparse.Namespace):
         kw["max_points"] = check_int("max-points", args.max_points, 2)
     cont = ContinuationOptions(**kw)
     return FRFOptions(continuation=cont, stability=not args.no_stability,
+                      stability_method=args.stability_method,
                       branch_switching=not args.no_branch_switching, max_period=args.max_period)
 
 

@@ -48,6 +48,7 @@ from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
+from formulation.monodromy import orbit_monodromy
 from formulation.residual import HBSettings
 from formulation.resources import check_memory
 
@@ -56,6 +57,8 @@ from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
 from .point import PointOptions, solve_point
 from .problem import OMEGA, HBProblem
 
+
+STABILITY_METHODS = ("hill", "monodromy", "both")
 
 #: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
 HILL_LIMIT = 3000
@@ -69,8 +72,13 @@ CRITICAL_TOL = 1e-3
 class FRFOptions:
     """Options of :func:`frequency_response`.
 
-    stability : Floquet multipliers by Hill's method at every point (and the bifurcations that
-        need them). branch_switching : start the period-doubled branch at every period doubling.
+    stability : Floquet multipliers at every point (and the bifurcations that need them).
+    stability_method : ``hill`` (Hill's method, Eqs. 25-27, from the symbolic linearisation),
+        ``monodromy`` (the monodromy of the HBM orbit, exact for the piecewise-linear law:
+        :mod:`formulation.monodromy`), or ``both`` (the orbit monodromy decides; Hill is computed
+        too and every point where the two verdicts differ away from |mu| = 1 is counted in the
+        branch message). branch_switching : start the period-doubled branch at every period
+        doubling (its direction always from Hill's eigenvector there).
     max_period : largest response period (in excitation periods) reached by switching.
     max_branches : stop starting branches after this many.
     switch_step : first step along the critical eigenvector (scaled arc length).
@@ -82,6 +90,7 @@ class FRFOptions:
     continuation: ContinuationOptions = ContinuationOptions()
     point: PointOptions = PointOptions()
     stability: bool = True
+    stability_method: str = "hill"
     branch_switching: bool = True
     max_period: int = 4
     max_branches: int = 12
@@ -93,6 +102,9 @@ class FRFOptions:
             raise InputError("continuation must be a ContinuationOptions")
         if not isinstance(self.point, PointOptions):
             raise InputError(f"point must be a PointOptions (got {self.point!r})")
+        if self.stability_method not in STABILITY_METHODS:
+            raise InputError(f"stability_method must be one of {', '.join(STABILITY_METHODS)} "
+                             f"(got {self.stability_method!r})")
         for name in ("stability", "branch_switching"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InputError(f"{name} must be True or False (got {getattr(self, name)!r})")
@@ -150,7 +162,7 @@ class _Tracer:
                 J[:, :nvar] = Ja.full()
                 J[:, nvar:] = Jw.full()
                 return r.full().ravel() / s, J / s
-            name = "w"
+            name = "omega [rad/s]"  # messages say the unit: summaries show Omega beside them
         else:
             RJd, lens, w = hb.RJ_direction, self.lens, float(problem.omega)
             dp = lens.direction(p.size)
@@ -168,6 +180,8 @@ class _Tracer:
                                            names={-1: name})
         self.engine = PseudoArclength(self.problem, options.continuation)
         self.hill_evaluations = 0
+        self.orbit_evaluations = 0
+        self.disagreements: list[float] = []
         self._hill_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def at(self, y: np.ndarray) -> tuple[float, np.ndarray, float | None]:
@@ -193,7 +207,32 @@ class _Tracer:
         return A0 + w * dA, B
 
     def floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
-        """Multipliers at y; ``jacobian`` = dR/dy / s there, if already known."""
+        """Multipliers at y by the options' method; ``jacobian`` = dR/dy / s there, if known."""
+        method = self.options.stability_method
+        if method == "hill":
+            return self.hill_floquet(y, jacobian)
+        orbit = self.orbit_floquet(y)
+        if method == "both":
+            hill = self.hill_floquet(y, jacobian)
+            if hill.stable != orbit.stable and abs(hill.max_abs - 1.0) > 0.02 and \
+                    abs(orbit.max_abs - 1.0) > 0.02:
+                self.disagreements.append(self.at(y)[0] if self.lens is None else
+                                          float(y[-1]))
+        return orbit
+
+    def orbit_floquet(self, y: np.ndarray) -> FloquetResult:
+        """Multipliers of the monodromy of the HBM orbit at y (formulation.monodromy)."""
+        w, _, mu = self.at(y)
+        model = self.model if mu is None else self.lens.model_at(self.model, mu)
+        coeffs = y[:-1].reshape(self.ndof, self.settings.size)
+        m = orbit_monodromy(model, w, coeffs, self.settings.subharmonic)
+        self.orbit_evaluations += 1
+        k = m.multipliers.size
+        return FloquetResult(m.exponents, m.multipliers, np.zeros((0, k), complex),
+                             np.zeros(k), m.liouville_error)
+
+    def hill_floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
+        """Multipliers at y by Hill's method; ``jacobian`` = dR/dy / s there, if known."""
         nvar = self.hb.nvar
         w, p, _ = self.at(y)
         if jacobian is None:
@@ -345,7 +384,7 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         options_dict = {"vary": lens.name, "omega": float(problem.omega),
                         "start": float(start), "end": float(end)}
         value_scale = max(abs(float(start)), abs(float(end)))
-    if options.stability:
+    if options.stability and options.stability_method != "monodromy":
         m = model.ndof * settings.size
         if 2 * m > HILL_LIMIT:
             seconds = 0.15 * (2 * m / 450.0) ** 3
@@ -362,7 +401,8 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
     start_sol = solve_point(model0, omega0, settings, options.point, initial)
     response = FrequencyResponse(model, settings, options={
         **options_dict, "tol": options.continuation.tol, "stability": options.stability,
-        "branch_switching": options.branch_switching, "max_period": options.max_period},
+        "branch_switching": options.branch_switching, "max_period": options.max_period,
+        "stability_method": options.stability_method},
         vary=problem.vary)
     if not start_sol.converged:
         raise ConvergenceError(f"no periodic solution found at {what}: {start_sol.message}")
@@ -542,6 +582,13 @@ class _Run:
             branch.message = f"{res.message} (last point at {what} {where})"
         branch.status = res.status
         branch.unconfirmed = sum(res.unconfirmed.values())
+        if tr.disagreements:
+            shown = ", ".join(f"{v / w_r if tr.lens is None else v:.6g}"
+                              for v in tr.disagreements[:8])
+            branch.message += (f"; Hill and the orbit monodromy disagree on stability at "
+                               f"{len(tr.disagreements)} point(s) away from |mu| = 1 ({shown}"
+                               f"{' ...' if len(tr.disagreements) > 8 else ''})")
+            tr.disagreements.clear()
         if branch.unconfirmed:
             branch.message += (f"; {branch.unconfirmed} sign change(s) of a multiplier test "
                                "function without a critical multiplier (the selection of the "
@@ -606,7 +653,7 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
     st = parent.settings
     child_settings = replace(st, harmonics=2 * st.harmonics, samples=2 * st.samples,
                              subharmonic=2 * st.subharmonic)
-    fl = tr.floquet(np.append(sp.coefficients.ravel(), sp.value))
+    fl = tr.hill_floquet(np.append(sp.coefficients.ravel(), sp.value))
     direction = doubling_direction(fl, tr.ndof, st.harmonics, st.samples)
     child = tracer(child_settings)
     base = np.append(embed(sp.coefficients).ravel(), sp.value)

@@ -22,6 +22,7 @@ STUDIES: dict[str, str] = {
     "fig14-15": "fig14_15_crossover_h",
     "nmax": "nmax_convergence",
     "timing": "computation_time",
+    "nlvib": "nlvib_examples",
 }
 
 

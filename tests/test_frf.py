@@ -329,3 +329,27 @@ def test_save_load_round_trip_of_a_computed_response(fig12_curve, tmp_path):
     # what is derived from the loaded response is the same: validation samples the same points
     assert sample_points(back, 4) == sample_points(response, 4)
     assert math.isclose(back.reference_frequency, response.reference_frequency)
+
+
+def test_stability_by_the_orbit_monodromy_and_both():
+    """--stability monodromy|both on Fig. 14's primary resonance (with its overhang): the same
+    folds and verdicts as Hill's method away from |mu| = 1, and 'both' finds no disagreement
+    there (the independent check against shooting is tests/test_monodromy.py)."""
+    from formulation.residual import HBSettings
+
+    model = fig14()
+    runs = {m: frequency_response(model, 0.6, 0.8, HBSettings(12, 256),
+                                  FRFOptions(stability_method=m, branch_switching=False))
+            for m in ("hill", "monodromy", "both")}
+    hill = runs["hill"].branches[0]
+    for m in ("monodromy", "both"):
+        b = runs[m].branches[0]
+        assert len(b) == len(hill)
+        mu_h = np.array([np.abs(p.multipliers).max() for p in hill.points])
+        mu_o = np.array([np.abs(p.multipliers).max() for p in b.points])
+        away = (np.abs(mu_h - 1) > 0.02) & (np.abs(mu_o - 1) > 0.02)
+        assert np.array_equal(hill.stable[away], b.stable[away])
+        assert "disagree" not in b.message
+        folds = [sp.omega for sp in runs[m].special_points if sp.kind == "fold"]
+        assert np.allclose(folds, [sp.omega for sp in runs["hill"].special_points
+                                   if sp.kind == "fold"], atol=1e-9)

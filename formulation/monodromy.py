@@ -1,0 +1,378 @@
+"""Monodromy matrix of a harmonic-balance orbit, exact for the piecewise-linear law.
+
+Hill's method (Kim, Rook & Singh 2005, Eqs. 25-27; :mod:`continuation.floquet`) turns the
+variational equation (Eq. 26) into an eigenvalue problem of size 2 ndof (2H + 1) and has to pick
+2 ndof exponents out of the truncation's copies; on chains that choice goes wrong at isolated
+points. Here the variational equation is integrated along the HBM orbit x(t) itself (the
+truncated Fourier series, not samples of it):
+
+    M y'' + C y' + K_t(t) y = 0,   K_t = K + sum_e K_e f_e'(u_e(t)) B_e w_e^T,   u_e = w_e . x,
+
+in first-order form z' = A(t) z, z = (y, y'), A = [[0, I], [-M^-1 K_t, -M^-1 C]].
+
+Exact clearances (Eq. 1). f_e' is alpha inside [-b_minus, b_plus] and 1 outside, so A is
+constant between the instants where some u_e(t) crosses +b_plus or -b_minus. f_e is continuous,
+so the field is continuous at a crossing and the saltation matrix is the identity (the argument
+is spelled out in :mod:`simulation.shooting`). The monodromy over T = q 2 pi / w is then
+
+    Phi = expm(A_J dt_J) ... expm(A_2 dt_2) expm(A_1 dt_1),
+
+2 ndof x 2 ndof with nothing to select, and det Phi = exp(-tr(M^-1 C) T) (Liouville) holds by
+construction, to rounding. The only approximation is the orbit: Phi is exact for the HBM series,
+which differs from the true orbit by the truncation (crossing times move by the orbit error
+over |u_e'|).
+
+Locating the crossings (:func:`series_roots`). g(tau) = u_e(tau) - level is a trigonometric
+polynomial of degree H in tau = w t / q. It is sampled on 16 (2H + 1) points per response period
+(16 points per shortest wavelength; the series already spans the whole q-period, so no further
+factor q is needed) and every cell [a, b] of width h is classified with certified bounds: by
+Taylor's theorem f differs from its chord by at most h^2/8 max|f''|, and max|g''| <= sum k^2
+|X_k|, max|g'''| <= sum k^3 |X_k| (X_k the harmonics of u_e). A cell is
+
+- *monotone* if g' has one sign at both ends and exceeds the g'''-bound there: then it holds a
+  root exactly when g changes sign across it, and that root is unique;
+- *empty* if g has one sign at both ends and exceeds the g''-bound there;
+- otherwise unresolved, and bisected.
+
+Grazing. A shallow excursion past a transition (a pair of roots closer than a cell, with no
+sign change on the grid) leaves every cell around it unresolved, so the bisection homes in on
+it until the pair is split by a sample or the cell is certified empty. The bisection stops when
+the g''-bound falls below the rounding level of the series (16 eps (|c0 - level| + sum |X_k|)):
+an excursion shallower than that cannot be told from none in floating point. Such a cell
+without a sign change is counted as a (near-)tangency, reported in ``grazing`` and adds no
+interval; the interval it may hide is at most sqrt(8 rounding / |g''|) long (about 1e-8 of the
+period), the inherent conditioning of a double root. Every bracketed root is then refined by
+Newton's method on the series, safeguarded by bisection, to machine precision.
+
+Regularised law (``sharpness``: sgn ~ tanh, :mod:`formulation.clearance`). f_e' varies
+continuously, there are no intervals of constant A, and Phi' = A(t) Phi is integrated by the
+fourth-order Magnus method with two Gauss points (global error O(h^4); its order is tested by
+halving h), on fixed steps that also stop at the exact couplings' crossings if a model mixes
+both laws:
+
+    A_1,2 = A(t + (1/2 -+ sqrt(3)/6) h),   Omega = h/2 (A_1 + A_2) + sqrt(3)/12 h^2 [A_2, A_1],
+
+    Phi <- expm(Omega) Phi.
+
+tr Omega = -h tr(M^-1 C), so Liouville's product is exact here as well.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from . import fourier
+from .equations import Model, NumericEquations, numeric_equations
+from .errors import InputError, check_int, check_positive
+
+_EPS = np.finfo(float).eps
+_GRID_PER_HARMONIC = 16  # grid points per 2H + 1: 16 per shortest wavelength of the series
+_MAX_CELLS = 1 << 16  # safety cap on unresolved cells (a nearly constant g at the level)
+_NEWTON_ITERATIONS = 60
+_GAUSS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
+_MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (default steps)
+
+
+@dataclass(frozen=True)
+class MonodromyResult:
+    """Monodromy matrix of one HBM orbit over its response period T = q 2 pi / w.
+
+    ``monodromy`` is Phi(T, 0) in the state (x, v) of the model's coordinates (the same matrix
+    shooting returns at t0 = 0 on the true orbit); ``multipliers`` its eigenvalues, sorted by
+    decreasing modulus. ``crossings`` are the times in [0, T) where an exact coupling crosses a
+    transition, sorted, with ``crossing_coupling`` (index into the model's couplings) and
+    ``crossing_level`` (+1: +b_plus, -1: -b_minus). ``grazing`` are times of near-tangencies
+    closer to a transition than the series' rounding (no interval added; module docstring).
+    ``liouville_error`` is |log|det Phi| + tr(M^-1 C) T|. ``method`` is "piecewise-exact" (one
+    exponential per interval) or "magnus4" (regularised law present); ``steps`` the number of
+    matrix exponentials multiplied.
+    """
+
+    multipliers: np.ndarray
+    monodromy: np.ndarray
+    crossings: np.ndarray
+    crossing_coupling: np.ndarray
+    crossing_level: np.ndarray
+    grazing: np.ndarray
+    period: float
+    liouville_error: float
+    method: str
+    steps: int
+
+    @property
+    def max_abs(self) -> float:
+        """Largest |Floquet multiplier|."""
+        return float(np.abs(self.multipliers).max())
+
+    @property
+    def stable(self) -> bool:
+        """All multipliers strictly inside the unit circle."""
+        return self.max_abs < 1.0
+
+    @property
+    def exponents(self) -> np.ndarray:
+        """Floquet exponents log(mu) / T (principal branch: Im in (-pi/T, pi/T])."""
+        return np.log(self.multipliers.astype(complex)) / self.period
+
+
+# -- roots of a trigonometric polynomial ----------------------------------------------------------
+def _bounds(c: np.ndarray) -> tuple[float, float, float]:
+    """(max|g''|, max|g'''|, rounding level) of the series c in tau, from its harmonics."""
+    amp = fourier.amplitudes(c)
+    k = np.arange(1, amp.size + 1, dtype=float)
+    rounding = 16.0 * _EPS * (abs(c[0]) + float(amp.sum()))
+    return float(np.sum(k**2 * amp)), float(np.sum(k**3 * amp)), rounding
+
+
+def _series(c: np.ndarray, tau: np.ndarray, derivative: bool = False
+            ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """The series c (2H+1,) at tau, and its tau-derivative if asked (one table of cos, sin)."""
+    tau = np.asarray(tau, dtype=float)
+    k = np.arange(1, (c.size - 1) // 2 + 1, dtype=float)
+    kt = np.multiply.outer(tau, k)
+    cos, sin = np.cos(kt), np.sin(kt)
+    value = c[0] + cos @ c[1::2] + sin @ c[2::2]
+    if not derivative:
+        return value
+    return value, cos @ (k * c[2::2]) - sin @ (k * c[1::2])
+
+
+def _refine(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, glo: np.ndarray) -> np.ndarray:
+    """Roots of the series c in the brackets [lo, hi] (a sign change across each): Newton on
+    the series itself, falling back to bisection whenever a step leaves the bracket, so it
+    converges to machine precision from any bracket, all brackets at once."""
+    neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
+    lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
+    x = 0.5 * (lo + hi)
+    tol = 4.0 * _EPS * (2.0 * np.pi)
+    active = np.ones(x.size, dtype=bool)
+    for _ in range(_NEWTON_ITERATIONS):
+        g, d = _series(c, x[active], derivative=True)
+        xa, la, ha = x[active], lo[active], hi[active]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = g / d
+        newton = xa - step
+        # the step is tested against the bracket before x narrows it, so that a converged
+        # Newton step (landing on x itself) is not mistaken for one leaving the bracket
+        inside = np.isfinite(newton) & ((newton - la) * (newton - ha) <= 0.0)
+        pos = g > 0.0
+        ha, la = np.where(pos, xa, ha), np.where(pos, la, xa)
+        converged = (g == 0.0) | (inside & (np.abs(step) <= tol)) | (np.abs(ha - la) <= tol)
+        new = np.where(inside, newton, 0.5 * (la + ha))
+        x[active] = np.where(g == 0.0, xa, new)
+        lo[active], hi[active] = la, ha
+        idx = np.flatnonzero(active)
+        active[idx[converged]] = False
+        if not active.any():
+            break
+    return x
+
+
+def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Every tau in [0, 2 pi) where the series [c0, c1, s1, ..., cH, sH] equals ``level``.
+
+    Certified grid classification and bisection near tangencies, then safeguarded Newton on the
+    series (module docstring). Returns (roots, grazing): roots sorted, to machine precision;
+    grazing the centres of cells where the series comes within its rounding level of ``level``
+    without a sign change (a tangency the arithmetic cannot resolve; no root reported there).
+    """
+    c = np.array(coefficients, dtype=float).ravel()
+    if c.size % 2 != 1:
+        raise InputError(f"coefficients must have 2H+1 entries (got {c.size})")
+    c[0] -= level
+    H = (c.size - 1) // 2
+    if H == 0:
+        return np.empty(0), np.empty(0)
+    dc = c @ fourier.derivative(H).T
+    m2, m3, rounding = _bounds(c)
+    n = _GRID_PER_HARMONIC * (2 * H + 1)
+    h = 2.0 * np.pi / n
+    g, dg = fourier.sample(c, n), fourier.sample(dc, n)
+    a = np.arange(n) * h
+    ga, gb = g, np.roll(g, -1)  # cell i is [tau_i, tau_(i+1)], the last one wraps to 2 pi
+    da, db = dg, np.roll(dg, -1)
+    brackets: list[tuple[np.ndarray, ...]] = []
+    grazing: list[np.ndarray] = []
+    while a.size:
+        b = a + h
+        change = (ga > 0.0) != (gb > 0.0)
+        monotone = (np.sign(da) == np.sign(db)) & \
+            (np.minimum(np.abs(da), np.abs(db)) > 0.125 * h * h * m3)
+        empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > 0.125 * h * h * m2)
+        take = change & monotone
+        brackets.append((a[take], b[take], ga[take]))
+        rest = ~(take | empty | monotone)
+        leaf = 0.125 * h * h * m2 <= rounding or np.count_nonzero(rest) > _MAX_CELLS
+        if leaf:
+            # no more to certify in floating point: a sign change still brackets a root (an
+            # odd number of them within one rounding-sized cell), no sign change is a tangency
+            brackets.append((a[rest & change], b[rest & change], ga[rest & change]))
+            grazing.append(a[rest & ~change] + 0.5 * h)
+            break
+        a, ga, gb, da, db = a[rest], ga[rest], gb[rest], da[rest], db[rest]
+        h *= 0.5
+        mid = a + h
+        gm, dm = _series(c, mid, derivative=True)
+        a = np.concatenate([a, mid])
+        ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
+        da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
+    lo, hi, glo = (np.concatenate(v) for v in zip(*brackets))
+    roots = _refine(c, lo, hi, glo) if lo.size else lo
+    roots = np.sort(np.mod(roots, 2.0 * np.pi))
+    graze = np.sort(np.concatenate(grazing)) if grazing else np.empty(0)
+    return roots, graze
+
+
+# -- the monodromy matrix -------------------------------------------------------------------------
+def _ordered_product(E: np.ndarray) -> np.ndarray:
+    """E[-1] @ ... @ E[1] @ E[0] by pairwise products (log2 of the count numpy calls)."""
+    while E.shape[0] > 1:
+        if E.shape[0] % 2:
+            E = np.concatenate([E, np.eye(E.shape[1])[None]])
+        E = E[1::2] @ E[0::2]
+    return E[0]
+
+
+class _Linearisation:
+    """A(t) of the variational equation along a given orbit: the constant part and one rank-one
+    term per coupling, so that A at many instants is one broadcast sum."""
+
+    def __init__(self, eq: NumericEquations, coefficients: np.ndarray) -> None:
+        n = self.n = eq.ndof
+        Minv = np.linalg.inv(eq.M)
+        self.base = np.zeros((2 * n, 2 * n))
+        self.base[:n, n:] = np.eye(n)
+        self.base[n:, :n] = -Minv @ eq.K
+        self.base[n:, n:] = -Minv @ eq.C
+        self.damping_trace = float(np.trace(Minv @ eq.C))
+        self.couplings = eq.couplings
+        # -M^-1 K_e B_e w_e^T: the stiffness slope multiplies it
+        self.terms = np.array([-np.outer(Minv @ cp.direction * cp.stiffness, cp.selector)
+                               for cp in eq.couplings]).reshape(len(eq.couplings), n, n)
+        self.u = np.array([cp.selector @ coefficients for cp in eq.couplings]
+                          ).reshape(len(eq.couplings), -1)
+
+    def at(self, tau: np.ndarray) -> np.ndarray:
+        """A at the instants tau (k,) -> (k, 2n, 2n), slopes from the orbit's series there."""
+        tau = np.asarray(tau, dtype=float)
+        n = self.n
+        A = np.broadcast_to(self.base, (tau.size, 2 * n, 2 * n)).copy()
+        for cp, u, term in zip(self.couplings, self.u, self.terms):
+            slope = cp.clearance.slope(_series(u, tau))
+            A[:, n:, :n] += slope[:, None, None] * term
+        return A
+
+
+def _check_coefficients(model: Model, coefficients: np.ndarray) -> np.ndarray:
+    a = np.array(coefficients, dtype=float)
+    n = int(model.ndof)
+    if a.ndim == 1 and n == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[0] != n or a.shape[1] % 2 != 1 or a.shape[1] < 3:
+        raise InputError(f"coefficients must have shape (ndof, 2H+1) = ({n}, 2H+1), H >= 1 "
+                         f"(got {np.shape(coefficients)})")
+    if not np.all(np.isfinite(a)):
+        raise InputError("coefficients must be finite")
+    return a
+
+
+def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subharmonic: int = 1,
+                    steps: int | None = None) -> MonodromyResult:
+    """Monodromy matrix and Floquet multipliers of the HBM orbit ``coefficients`` (module
+    docstring).
+
+    Parameters
+    ----------
+    model : any model (sdof, 2-dof, chain); exact and regularised clearances, asymmetric
+        transitions and alpha = 0 alike.
+    omega : excitation frequency w (rad/s, the model's time unit).
+    coefficients : (ndof, 2H+1) Fourier coefficients [c0, c1, s1, ..., cH, sH] in harmonics of
+        w / q, as :class:`formulation.solution.HBMSolution` holds them (1-D allowed for ndof 1).
+    subharmonic : q, the response period in excitation periods.
+    steps : Magnus steps per response period when a regularised clearance is present (ignored
+        otherwise). Default: enough for ``_MAGNUS_PER_TRANSITION`` steps across the tanh
+        slope's transition at the orbit's fastest crossing, at least 16 (2H + 1).
+
+    Returns
+    -------
+    MonodromyResult; Phi(T, 0) with T = q 2 pi / w.
+    """
+    omega = check_positive("omega", omega)
+    q = check_int("subharmonic", subharmonic, 1)
+    a = _check_coefficients(model, coefficients)
+    eq = numeric_equations(model)
+    lin = _Linearisation(eq, a)
+    H = (a.shape[1] - 1) // 2
+    period = q * 2.0 * np.pi / omega
+    dt_dtau = q / omega
+
+    # crossings of the exact couplings, in tau, merged over couplings and levels
+    times, owner, side, grazes = [], [], [], []
+    for e, (cp, u) in enumerate(zip(eq.couplings, lin.u)):
+        if not cp.clearance.exact:
+            continue
+        for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus)):
+            if not math.isfinite(level):
+                continue  # the open side of a one-sided contact: nothing to cross
+            r, gz = series_roots(u, level)
+            times.append(r)
+            owner.append(np.full(r.size, e))
+            side.append(np.full(r.size, lev))
+            grazes.append(gz)
+    cat = lambda v, dtype=float: np.concatenate(v).astype(dtype) if v else np.empty(0, dtype)
+    tau_x, owner_x, side_x = cat(times), cat(owner, int), cat(side, int)
+    order = np.argsort(tau_x, kind="stable")
+    tau_x, owner_x, side_x = tau_x[order], owner_x[order], side_x[order]
+    edges = np.unique(np.concatenate([[0.0], tau_x, [2.0 * np.pi]]))
+    width = np.diff(edges)
+    keep = width > 0.0
+    left, width = edges[:-1][keep], width[keep]
+
+    smooth = [cp for cp in eq.couplings if not cp.clearance.exact]
+    if not smooth:
+        # constant A on each interval: its stage read off the series at the interval's middle
+        # (robust to coincident or duplicated crossing times, which give empty intervals)
+        A = lin.at(left + 0.5 * width)
+        E = expm(A * (width * dt_dtau)[:, None, None])
+        method, count = "piecewise-exact", width.size
+    else:
+        if steps is None:
+            D = fourier.derivative(H).T
+            speed = max(float(np.max(np.abs(fourier.sample(
+                (cp.selector @ a) @ D, _GRID_PER_HARMONIC * (2 * H + 1))))) *
+                cp.clearance.sharpness for cp in smooth)
+            # the slope's transition lasts ~ 1/(sharpness |u'|) in tau
+            steps = max(16 * (2 * H + 1),
+                        math.ceil(_MAGNUS_PER_TRANSITION * 2.0 * np.pi * speed))
+        steps = check_int("steps", steps, 1)
+        # each interval of constant exact stages gets its share of the steps (at least one)
+        per = np.maximum(1, np.ceil(steps * width / (2.0 * np.pi)).astype(int))
+        h = np.repeat(width / per, per)
+        start = np.repeat(left, per) + h * (np.arange(h.size) - np.repeat(np.cumsum(per) - per,
+                                                                          per))
+        A1, A2 = lin.at(start + _GAUSS[0] * h), lin.at(start + _GAUSS[1] * h)
+        hd = (h * dt_dtau)[:, None, None]
+        Om = 0.5 * hd * (A1 + A2) + (math.sqrt(3.0) / 12.0) * hd**2 * (A2 @ A1 - A1 @ A2)
+        E = expm(Om)
+        method, count = "magnus4", h.size
+    Phi = _ordered_product(E)
+    mu = np.linalg.eigvals(Phi)
+    mu = mu[np.argsort(-np.abs(mu), kind="stable")]
+    _, logdet = np.linalg.slogdet(Phi)
+    liouville = float(abs(logdet + lin.damping_trace * period))
+    graze = np.sort(cat(grazes)) * dt_dtau
+    return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze, period, liouville,
+                           method, int(count))
+
+
+def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:
+    """:func:`orbit_monodromy` of an :class:`formulation.solution.HBMSolution`."""
+    return orbit_monodromy(solution.model, solution.omega, solution.coefficients, solution.q,
+                           steps)
+
+
+__all__ = ["MonodromyResult", "orbit_monodromy", "series_roots", "solution_monodromy"]

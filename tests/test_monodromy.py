@@ -1,0 +1,444 @@
+"""The monodromy matrix of a harmonic-balance orbit (formulation/monodromy.py) against
+independent references: closed-form roots of trigonometric polynomials (grazing pairs included)
+and brute-force sampling of real orbits, the matrix exponential of the linear system (alpha = 1),
+Liouville's formula, shooting's monodromy from the variational equations on the true orbit
+(simulation/shooting.py: sdof, the overhang of a resonance, a period-2 branch, alpha = 0,
+multi-DOF chains), and the convergence order of the Magnus integrator for the regularised law.
+
+Accuracy against shooting is the truncation of the HBM orbit (measured: the largest |mu|
+converges like H^-3, e.g. Case 2 at Omega 0.45: 7e-4, 7e-5, 1e-5 at H = 12, 24, 48), so those
+checks use H = 24 and N = 16 (2H + 1).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from benchmarks.bench_foundation import ten_dof_chain
+from clearance_hbm.frf import FRFOptions, frequency_response
+from clearance_hbm.point import solve_point
+from formulation import fourier
+from formulation.cases import get_case
+from formulation.chain import ClearanceSpring, Damper, Spring, Torque, TorsionalChain
+from formulation.clearance import Clearance
+from formulation.equations import numeric_equations
+from formulation.errors import InputError
+from formulation.excitation import Excitation
+from formulation.model_io import load_model
+from formulation.models import SdofModel
+from formulation.monodromy import orbit_monodromy, series_roots, solution_monodromy
+from formulation.residual import HBSettings
+from simulation.shooting import shoot
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXAMPLES = os.path.join(ROOT, "clearance_hbm", "examples")
+H_ACC = 24  # harmonics of the accuracy checks against shooting
+MARGIN = 0.02  # stability verdicts are compared where | |mu| - 1 | exceeds this
+
+
+def settings(H: int = H_ACC, q: int = 1) -> HBSettings:
+    return HBSettings(H, 16 * (2 * H + 1), q)
+
+
+def hbm(model, omega: float, H: int = H_ACC, q: int = 1):
+    """HBM solution at H harmonics, Newton started from the H = 12 solution padded with zeros
+    (the direct solve at H >= 24 of a chain takes its homotopy minutes; the solution is the
+    same, the orbit match with shooting is checked in :func:`against_shooting`)."""
+    coarse = solve_point(model, omega, settings(12, q))
+    assert coarse.converged, coarse.message
+    if H == 12:
+        return coarse
+    a = np.zeros((model.ndof, 2 * H + 1))
+    a[:, :coarse.coefficients.shape[1]] = coarse.coefficients
+    sol = solve_point(model, omega, settings(H, q), initial=a.ravel())
+    assert sol.converged and not sol.note, sol.message
+    return sol
+
+
+def damping_trace(model) -> float:
+    eq = numeric_equations(model)
+    return float(np.trace(np.linalg.solve(eq.M, eq.C)))
+
+
+def spectrum_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance from a member of either set to the nearest member of the other."""
+    d = np.abs(np.subtract.outer(a, b))
+    return float(max(d.min(axis=0).max(), d.min(axis=1).max()))
+
+
+def against_shooting(model, omega: float, coefficients: np.ndarray, q: int = 1,
+                     tol: float = 1e-3):
+    """Monodromy of the HBM orbit vs shooting started from it: same orbit, same verdict away
+    from the unit circle, largest |mu| and the whole spectrum (relative to the largest) to
+    ``tol``. Returns both results."""
+    H = (coefficients.shape[-1] - 1) // 2
+    tau = np.array([0.0])
+    x0 = fourier.evaluate(coefficients, tau)[:, 0]
+    v0 = (omega / q) * fourier.evaluate(coefficients, tau, 1)[:, 0]
+    sh = shoot(model, omega, np.concatenate([x0, v0]), q)
+    assert sh.converged, sh.message
+    n = model.ndof
+    scale = max(np.abs(sh.state0[:n]).max(), max(c.b_plus for c in
+                                                  numeric_equations(model).couplings))
+    # shooting converged onto the orbit the HBM series approximates, not another one
+    assert np.abs(sh.state0[:n] - x0).max() < 1e-3 * scale, (sh.state0, x0)
+    r = orbit_monodromy(model, omega, coefficients, q)
+    assert r.liouville_error < 1e-10
+    if abs(sh.max_multiplier - 1.0) > MARGIN:
+        assert r.stable == sh.stable, (r.multipliers, sh.multipliers)
+    assert abs(r.max_abs - sh.max_multiplier) < tol, (H, r.multipliers, sh.multipliers)
+    assert spectrum_distance(r.multipliers, sh.multipliers) < tol * max(1.0, sh.max_multiplier)
+    return r, sh
+
+
+# -- roots of the series: closed form, grazing, brute force ---------------------------------------
+def test_roots_of_a_cosine_are_exact():
+    c = np.array([0.1, 1.0, 0.0])  # 0.1 + cos tau = level
+    for level in (0.6, -0.3, 1.0999):
+        roots, graze = series_roots(c, level)
+        a = math.acos(level - 0.1)
+        np.testing.assert_allclose(roots, [a, 2 * math.pi - a], rtol=0, atol=1e-14)
+        assert graze.size == 0
+    assert series_roots(c, 1.2)[0].size == 0 and series_roots(c, -1.0)[0].size == 0
+
+
+@pytest.mark.parametrize("depth", [1e-6, 1e-10, 1e-13])
+def test_a_grazing_pair_inside_one_grid_cell_is_found(depth):
+    """The series exceeds the level by ``depth`` at its maximum: two roots sqrt(2 depth)
+    either side, far closer than a grid cell (no sign change on the grid, checked), located
+    by the certified bisection and Newton on the series."""
+    H = 3
+    c = np.zeros(2 * H + 1)
+    c[1], c[5] = 1.0, 0.02  # cos tau + 0.02 cos 3 tau: maximum 1.02 at tau = 0, u'' = -1.18
+    shift = 0.7  # move the maximum off the grid points: x(tau) -> x(tau - shift)
+    k = np.arange(1, H + 1)
+    rot = c.copy()
+    rot[1::2] = c[1::2] * np.cos(k * shift)
+    rot[2::2] = c[1::2] * np.sin(k * shift)
+    level = 1.02 - depth
+    grid = fourier.sample(rot, 16 * (2 * H + 1)) - level
+    assert np.all(grid < 0)  # a grid-only search sees nothing
+    roots, graze = series_roots(rot, level)
+    assert roots.size == 2, roots
+    # exact roots: cos t + 0.02 cos 3t = 1.02 - depth near t = 0, solved here by bisection
+    f = lambda t: math.cos(t) + 0.02 * math.cos(3 * t) - level
+    lo, hi = 0.0, 0.1
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) > 0 else (lo, mid)
+    half = 0.5 * (lo + hi)
+    assert half == pytest.approx(math.sqrt(2 * depth / 1.18), rel=1e-2)
+    # a root of multiplicity ~2 is determined to eps / |u'| ~ 1e-16 / sqrt(depth)
+    np.testing.assert_allclose(roots, [shift - half, shift + half], rtol=0,
+                               atol=1e-15 / math.sqrt(depth))
+
+
+def test_a_tangency_below_rounding_is_reported_not_split():
+    """At the level exactly at the maximum (a double root) the arithmetic cannot tell a
+    touching from a tiny excursion: reported as grazing or as a root pair closer than 1e-7,
+    never as a spurious interval; a miss by 1e-10 has no root and is certified empty."""
+    c = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.02, 0.0])
+    roots, graze = series_roots(c, 1.02)
+    assert graze.size + roots.size >= 1
+    assert roots.size in (0, 2) and (roots.size == 0 or np.ptp(np.mod(roots + 1, 2 * np.pi))
+                                     < 1e-7)
+    roots, graze = series_roots(c, 1.02 + 1e-10)
+    assert roots.size == 0 and graze.size == 0
+
+
+def test_crossings_of_real_orbits_match_brute_force_sampling():
+    """Every crossing the series has (sign changes on 2^18 samples, an independent count) is
+    found, and each is a root of the series to rounding."""
+    for model, omega in ((get_case("fig14"), 0.686), (get_case("fig12"), 1.4),
+                         (load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml")), 0.62)):
+        w = omega * model.reference_frequency()
+        sol = solve_point(model, w, settings(12))
+        assert sol.converged
+        r = solution_monodromy(sol)
+        eq = numeric_equations(model)
+        for e, cp in enumerate(eq.couplings):
+            u = cp.selector @ sol.coefficients
+            for side, level in ((1, cp.b_plus), (-1, -cp.b_minus)):
+                dense = fourier.sample(u, 1 << 18) - level
+                count = int(np.count_nonzero(np.diff(np.sign(np.append(dense, dense[0])))))
+                mine = r.crossings[(r.crossing_coupling == e) & (r.crossing_level == side)]
+                assert mine.size == count, (e, side, mine, count)
+                if mine.size:
+                    vals = fourier.evaluate(u, mine * sol.omega / sol.q) - level
+                    assert np.abs(vals).max() < 1e-14 * np.abs(u).sum()
+        assert r.crossings.size > 0 and np.all(np.diff(r.crossings) >= 0)
+        assert np.all((r.crossings >= 0) & (r.crossings < r.period))
+
+
+# -- closed forms ---------------------------------------------------------------------------------
+def linear_closed_form(model, omega: float, q: int) -> np.ndarray:
+    eq = numeric_equations(model)
+    n = eq.ndof
+    K = eq.K + sum(c.stiffness * np.outer(c.direction, c.selector) for c in eq.couplings)
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(eq.M, K), -np.linalg.solve(eq.M, eq.C)]])
+    return expm(A * q * 2 * math.pi / omega)
+
+
+@pytest.mark.parametrize("q", [1, 2])
+def test_linear_sdof_is_the_matrix_exponential(q):
+    """alpha = 1: the slope is 1 on both sides of every crossing, so the ordered product over
+    the (many) intervals must be expm(A T), multipliers exp(lambda T), lambda the roots of
+    I s^2 + C s + K = 0."""
+    model = SdofModel.normalised(0.05, 1.0, 0.1, 0.05, 0.3)
+    a = np.zeros(2 * 5 + 1)
+    a[1], a[6], a[9] = 0.3, 0.15, 0.05  # 0.3 cos t + 0.15 sin 3t + 0.05 cos 5t: crosses +-0.1
+    omega = 0.8
+    r = orbit_monodromy(model, omega, a, q)
+    assert r.crossings.size >= 6
+    Phi = linear_closed_form(model, omega, q)
+    np.testing.assert_allclose(r.monodromy, Phi, rtol=0, atol=1e-12 * np.abs(Phi).max())
+    lam = np.roots([model.I, model.C, model.K])
+    assert spectrum_distance(r.multipliers, np.exp(lam * q * 2 * math.pi / omega)) < 1e-12
+    assert r.method == "piecewise-exact" and r.liouville_error < 1e-12
+
+
+def test_linear_chain_is_the_matrix_exponential():
+    """A 4-inertia chain with two clearances at alpha = 1 (one asymmetric), on an orbit that
+    crosses all four transitions: the product must be expm(A T) of the engaged system."""
+    chain = TorsionalChain(
+        (1.0, 0.7, 1.3, 0.9),
+        (ClearanceSpring(0, 1, 1.0, Clearance(1.0, 0.05, 0.08)), Damper(0, 1, 0.05),
+         Spring(1, 2, 2.0), Damper(1, 2, 0.02),
+         ClearanceSpring(2, 3, 3.0, Clearance.symmetric(1.0, 0.02)), Damper(2, 3, 0.04)),
+        (Torque(0, Excitation.single(0.05, 0.1)), Torque(3, Excitation(-0.05))))
+    n = chain.ndof
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(n, 2 * 6 + 1)) * 0.2 / (1 + np.arange(13))
+    omega = 1.1
+    r = orbit_monodromy(chain, omega, a)
+    assert set(r.crossing_coupling) == {0, 1} and set(r.crossing_level) == {-1, 1}
+    Phi = linear_closed_form(chain, omega, 1)
+    np.testing.assert_allclose(r.monodromy, Phi, rtol=0, atol=1e-11 * np.abs(Phi).max())
+
+
+def test_multipliers_do_not_depend_on_where_the_period_starts():
+    """x(tau + s) has the monodromy Phi(T + s, s), similar to Phi(T, 0): the same multipliers
+    although every crossing sits elsewhere on the root-finding grid."""
+    model = get_case("case2")
+    sol = solve_point(model, 0.45, settings(12))
+    ref = solution_monodromy(sol)
+    H = 12
+    k = np.arange(1, H + 1)
+    for s in (0.01, 1.0, 2.5):
+        c = sol.coefficients[0].copy()
+        ck, sk = c[1::2].copy(), c[2::2].copy()
+        c[1::2] = ck * np.cos(k * s) + sk * np.sin(k * s)
+        c[2::2] = sk * np.cos(k * s) - ck * np.sin(k * s)
+        np.testing.assert_allclose(fourier.evaluate(c, np.array([0.3])),
+                                   fourier.evaluate(sol.coefficients[0], np.array([0.3 + s])))
+        r = orbit_monodromy(model, 0.45, c)
+        assert spectrum_distance(r.multipliers, ref.multipliers) < 1e-11
+
+
+# -- Liouville ------------------------------------------------------------------------------------
+LIOUVILLE = [
+    ("fig14", 0.686, 1), ("fig14", 0.3, 1), ("case2", 0.45, 1), ("case1", 1.0, 1),
+    ("fig12", 1.4, 1), ("fig12", 1.4, 2), ("clutch_and_gear", 0.45, 1),
+    ("clutch_and_gear", 0.8, 1), ("two_dof", 0.686, 1),
+]
+
+
+def model_named(name: str):
+    if name in ("clutch_and_gear", "two_dof"):
+        return load_model(os.path.join(EXAMPLES, f"{name}.toml"))
+    return get_case(name)
+
+
+@pytest.mark.parametrize("name, Omega, q", LIOUVILLE)
+def test_liouville_product_is_exact(name, Omega, q):
+    model = model_named(name)
+    w = Omega * model.reference_frequency()
+    sol = solve_point(model, w, settings(12, q))
+    assert sol.converged
+    r = solution_monodromy(sol)
+    T = q * 2 * math.pi / w
+    assert r.period == pytest.approx(T, rel=1e-15)
+    assert r.crossings.size > 0  # a nonlinear orbit: several intervals multiplied
+    assert r.liouville_error < 1e-10
+    assert abs(np.log(np.abs(np.prod(r.multipliers))) + damping_trace(model) * T) < 1e-10
+
+
+# -- against shooting -----------------------------------------------------------------------------
+SDOF = [
+    # name, Omega, q; (measured |mu|: monodromy vs shooting)
+    ("fig14", 0.6, 1),    # stable, complex pair
+    ("fig14", 0.686, 1),  # stable, complex pair, four crossings
+    ("fig14", 0.3, 1),    # unstable, mu < -1 (period doubling)
+    ("case2", 0.45, 1),   # unstable, mu < -1
+    ("case1", 1.0, 1),    # alpha = 0 (no first-stage stiffness)
+    ("fig12", 1.4, 1),    # unstable period-1 orbit, mu -1.85
+    ("fig12", 1.4, 2),    # its stable period-2 orbit
+]
+
+
+@pytest.mark.parametrize("name, Omega, q", SDOF)
+def test_sdof_points_agree_with_shooting(name, Omega, q):
+    model = get_case(name)
+    sol = hbm(model, Omega, H_ACC, q)
+    against_shooting(model, Omega, sol.coefficients, q)
+
+
+def refined(model, point, H: int = H_ACC, q: int = 1):
+    """A continuation point (H = 12) re-solved at H harmonics from its own coefficients, so
+    that Newton stays on the point's branch where the overhang has three orbits."""
+    a = np.zeros((model.ndof, 2 * H + 1))
+    a[:, :point.coefficients.shape[1]] = point.coefficients
+    sol = solve_point(model, point.omega, settings(H, q), initial=a.ravel())
+    assert sol.converged and sol.method == "rootfinder-newton", sol.message
+    return sol
+
+
+def test_overhang_of_a_resonance_agrees_with_shooting():
+    """Case 2's main resonance overhangs between folds near Omega 0.754 and 0.874: the middle
+    branch is unstable with a real multiplier above 1 (up to about 1.8), the upper and lower
+    ones stable. Points of all three from the continuation (H = 12), re-solved at H = 24, each
+    against shooting."""
+    model = get_case("case2")
+    resp = frequency_response(model, 0.7, 0.95, HBSettings(12, 256),
+                              FRFOptions(stability=False, branch_switching=False))
+    points = resp.branches[0].points
+    picked = {"stable": [], "unstable": []}
+    for p in points[::4]:
+        r = orbit_monodromy(model, p.omega, p.coefficients)
+        key = "stable" if r.stable else "unstable"
+        if abs(r.max_abs - 1.0) > 0.1 and len(picked[key]) < 3:
+            picked[key].append(p)
+    assert len(picked["stable"]) == 3 and len(picked["unstable"]) == 3
+    for key, chosen in picked.items():
+        for p in chosen:
+            sol = refined(model, p)
+            r, sh = against_shooting(model, p.omega, sol.coefficients)
+            assert r.stable == (key == "stable")
+            if key == "unstable":  # a saddle: one real multiplier above 1
+                assert r.multipliers[0].imag == 0.0 and r.multipliers[0].real > 1.1
+
+
+def test_period_two_branch_of_fig12_agrees_with_shooting():
+    """The period-2 branch of Fig. 12 between Omega 1.3 and 1.5 (q = 2, harmonics of w/2):
+    continuation at H = 12, four points re-solved at H = 24, against shooting of the
+    2-period map."""
+    model = get_case("fig12")
+    resp = frequency_response(model, 1.3, 1.5, HBSettings(12, 256, 2),
+                              FRFOptions(stability=False, branch_switching=False))
+    points = resp.branches[0].points
+    assert len(points) >= 4
+    for p in points[:: max(1, len(points) // 4)][:4]:
+        sol = refined(model, p, q=2)
+        assert sol.subharmonic_content() > 0.01  # a genuine period-2 orbit
+        against_shooting(model, p.omega, sol.coefficients, 2)
+
+
+@pytest.mark.parametrize("Omega, H, active", [
+    (0.45, 24, {0}), pytest.param(0.62, 48, {0, 1}, marks=pytest.mark.slow), (0.8, 24, {0, 1})])
+def test_clutch_and_gear_agrees_with_shooting(Omega, H, active):
+    """Two clearances, an asymmetric clutch (b_plus 0.15, b_minus 0.1) and a backlash with
+    alpha = 0, 2 relative DOF. At 0.62 (a complex pair outside the unit circle, eight
+    crossings) the largest |mu| is off shooting's by 1.4e-3 at H = 24 and 1.6e-4 at H = 48
+    (measured; H^-3 truncation), so that point is checked at H = 48."""
+    model = load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml"))
+    w = Omega * model.reference_frequency()
+    sol = hbm(model, w, H)
+    r, _ = against_shooting(model, w, sol.coefficients)
+    assert set(r.crossing_coupling) == active
+
+
+def test_two_dof_agrees_with_shooting():
+    model = load_model(os.path.join(EXAMPLES, "two_dof.toml"))
+    w = 0.686 * model.reference_frequency()
+    sol = hbm(model, w)
+    against_shooting(model, w, sol.coefficients)
+
+
+@pytest.mark.parametrize("Omega", [0.8, 1.2, pytest.param(1.5, marks=pytest.mark.slow)])
+def test_ten_inertia_chain_agrees_with_shooting(Omega):
+    """The benchmark's 10-inertia chain (9 relative DOF, 18 multipliers, 3 clearances): stable
+    at 0.8 and 1.2, unstable (largest |mu| 1.216, two clearances active) at 1.5, whose solve
+    needs the amplitude homotopy (slow). At 0.8, H = 12 Hill's selection misses Liouville's
+    product by 0.3 (measured); the monodromy holds it to rounding."""
+    model = ten_dof_chain()
+    w = Omega * model.reference_frequency()
+    sol = hbm(model, w)
+    r, _ = against_shooting(model, w, sol.coefficients)
+    assert r.crossings.size > 0 and r.multipliers.size == 18
+
+
+def test_one_sided_contact_agrees_with_shooting():
+    """A stop (b_minus = inf): only the transition at +b_plus exists and is crossed. Skipped on
+    a tree whose clearance law has no one-sided contact."""
+    try:
+        law = Clearance(0.25, 0.1745, math.inf)
+    except InputError:
+        pytest.skip("this Clearance has no one-sided contact")
+    model = SdofModel(I=1.0, C=0.05, K=1.0, clearance=law,
+                      excitation=Excitation.single(0.05, 0.03))
+    for Omega in (0.45, 0.6):  # unstable (mu < -1) and stable
+        sol = hbm(model, Omega)
+        r, _ = against_shooting(model, Omega, sol.coefficients)
+        assert r.crossings.size == 2 and set(r.crossing_level) == {1}
+
+
+# -- the regularised law --------------------------------------------------------------------------
+def smooth_case2(sharpness: float) -> SdofModel:
+    return SdofModel.normalised(0.025, 0.25, 0.1745, 0.05, 0.03, sharpness=sharpness)
+
+
+def test_magnus_is_fourth_order():
+    """Halving the step divides the change of Phi by 16 (measured 15.9-16.0 over 100 ... 1600
+    steps): the two-point Gauss Magnus method has global order 4."""
+    model = smooth_case2(30.0)
+    sol = solve_point(model, 0.45, settings(12))
+    assert sol.converged
+    P = [orbit_monodromy(model, 0.45, sol.coefficients, steps=n).monodromy
+         for n in (200, 400, 800, 1600)]
+    d = [np.abs(P[i] - P[i + 1]).max() for i in range(3)]
+    ratios = [d[0] / d[1], d[1] / d[2]]
+    assert all(14.0 < x < 18.0 for x in ratios), (d, ratios)
+
+
+@pytest.mark.parametrize("Omega", [0.45, 0.7])
+def test_regularised_law_agrees_with_shooting(Omega):
+    model = smooth_case2(30.0)
+    sol = hbm(model, Omega)
+    r, _ = against_shooting(model, Omega, sol.coefficients)
+    assert r.method == "magnus4" and r.crossings.size == 0 and r.steps >= 16 * 49
+
+
+def test_mixed_exact_and_regularised_couplings():
+    """One exact and one smoothed clearance: Magnus steps that stop at the exact one's
+    crossings. Against shooting (which integrates the same mix) at H = 24."""
+    model = load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml"))
+    model = replace(model, connections=tuple(
+        replace(c, clearance=replace(c.clearance, sharpness=60.0)) if c.name == "backlash"
+        else c for c in model.connections))
+    w = 0.62 * model.reference_frequency()
+    sol = hbm(model, w)
+    r, _ = against_shooting(model, w, sol.coefficients)
+    assert r.method == "magnus4" and set(r.crossing_coupling) == {0}
+
+
+# -- input ----------------------------------------------------------------------------------------
+def test_bad_input_names_the_parameter():
+    model = get_case("fig14")
+    with pytest.raises(InputError, match="coefficients"):
+        orbit_monodromy(model, 0.7, np.zeros((2, 5)))
+    with pytest.raises(InputError, match="omega"):
+        orbit_monodromy(model, -1.0, np.zeros(5))
+    with pytest.raises(InputError, match="subharmonic"):
+        orbit_monodromy(model, 0.7, np.zeros(5), 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = orbit_monodromy(model, 0.7, np.array([0.0, 0.01, 0.0]))  # never leaves the stage
+    assert r.crossings.size == 0 and r.steps == 1
