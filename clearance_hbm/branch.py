@@ -95,6 +95,7 @@ class Branch:
     unconfirmed: int = 0  # test-function sign changes without a critical multiplier
     vary: str = "omega"  # the continued quantity: omega, or a model parameter's name
     status: str = ""  # how the continuation ended (continuation.problem statuses)
+    liouville_failures: int = 0  # points whose multipliers miss Liouville's product by > 1 %
 
     @property
     def q(self) -> int:

@@ -582,6 +582,18 @@ class _Run:
             branch.message = f"{res.message} (last point at {what} {where})"
         branch.status = res.status
         branch.unconfirmed = sum(res.unconfirmed.values())
+        if options.stability:
+            # Liouville's formula is independent of the solution: a selection of exponents that
+            # misses it by more than 1 % is not to be trusted, and the branch says where
+            bad = [tr.point(cp).omega / w_r if tr.lens is None else float(cp.y[-1])
+                   for cp in res.points if cp.data is not None and
+                   np.isfinite(cp.data.liouville_error) and cp.data.liouville_error > 0.01]
+            branch.liouville_failures = len(bad)
+            if bad:
+                branch.message += (f"; stability unreliable at {len(bad)} point(s) where the "
+                                   "multipliers miss Liouville's product by more than 1 % ("
+                                   + ", ".join(f"{v:.6g}" for v in bad[:6])
+                                   + (" ..." if len(bad) > 6 else "") + ")")
         if tr.disagreements:
             shown = ", ".join(f"{v / w_r if tr.lens is None else v:.6g}"
                               for v in tr.disagreements[:8])
@@ -657,8 +669,13 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
     direction = doubling_direction(fl, tr.ndof, st.harmonics, st.samples)
     child = tracer(child_settings)
     base = np.append(embed(sp.coefficients).ravel(), sp.value)
-    start = branch_from(child.engine, base, np.append(direction.ravel(), 0.0),
-                        options.switch_step)
+    start = None
+    for step in (options.switch_step, options.switch_step / 4, options.switch_step / 16):
+        # shorter first steps where the doubled branch bends sharply (a doubling next to a
+        # fold, as on NLvib's example 03)
+        start = branch_from(child.engine, base, np.append(direction.ravel(), 0.0), step)
+        if start is not None:
+            break
     if start is None:
         return None
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,

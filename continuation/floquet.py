@@ -97,10 +97,11 @@ def floquet(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics
     period = 2.0 * np.pi / nu
     best = None
     # A family with a negative real multiplier is its own conjugate (Im lambda = nu/2 mod nu);
-    # the truncation leaves its two conjugate representatives a little off that line, so they
-    # are recognised as copies only with a loose tolerance, which could in turn merge a genuine
-    # complex pair with arg(mu) near pi. Both readings are tried; Liouville's formula decides.
-    for tol in (1e-3, 1e-7):
+    # the truncation leaves its two conjugate representatives a little off that line (1.7e-3
+    # of nu/2 on NLvib's example 03 at H 21), so they are recognised as copies only with a
+    # loose tolerance, which could in turn merge a genuine complex pair with arg(mu) near pi.
+    # Every reading is tried, the tight ones first; Liouville's formula decides.
+    for tol in (1e-3, 1e-7, 1e-2, 3e-2):
         idx, exps = _select(lam, order, 2 * ndof, nu, tol)
         error = float("nan")
         if damping_trace is not None:
