@@ -492,12 +492,17 @@ def _frf_options(args: argparse.Namespace):
                       branch_switching=not args.no_branch_switching, max_period=args.max_period)
 
 
-def _progress_printer(args: argparse.Namespace, command: str):
+def _progress_printer(args: argparse.Namespace, command: str, model=None,
+                      settings: HBSettings | None = None):
     from clearance_hbm.frf import Progress
 
     tty = sys.stderr.isatty()
     show = not args.quiet
     last = [0.0]
+    if show and model is not None and settings is not None:
+        # the first point costs the build of the CasADi Functions: say so before it starts
+        print(f"{command}: building the harmonic-balance residual ({model.ndof * settings.size} "
+              "unknowns) and solving at the start ...", file=sys.stderr, flush=True)
 
     def progress(p: Progress) -> None:
         now = time.monotonic()
@@ -605,7 +610,7 @@ def run_frf(args: argparse.Namespace) -> int:
         _check_omega(name, v, args.omega_unit, model.reference_frequency())
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
-    progress = _progress_printer(args, "frf")
+    progress = _progress_printer(args, "frf", model, settings)
     response = _computed(lambda: frequency_response(model, start * scale, end * scale,
                                                     settings, options, progress))
     return _report_curve(args, response)
@@ -619,7 +624,7 @@ def run_curve(args: argparse.Namespace) -> int:
     model = model_from_args(args, FRF_CASE)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
     options = _frf_options(args)
-    progress = _progress_printer(args, "curve")
+    progress = _progress_printer(args, "curve", model, settings)
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     if args.start == args.end:
         raise InputError(f"--from and --to must differ (both {args.start:g})")
@@ -665,7 +670,7 @@ def run_peaks(args: argparse.Namespace) -> int:
         _check_omega(name, v, args.omega_unit, model.reference_frequency())
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
-    progress = _progress_printer(args, "peaks")
+    progress = _progress_printer(args, "peaks", model, settings)
     response = _computed(lambda: frequency_response(model, start * scale, end * scale,
                                                     settings, options, progress))
     peaks = _computed(lambda: find_peaks(response, args.measure, names))
@@ -721,7 +726,7 @@ def run_locus(args: argparse.Namespace) -> int:
         lens.model_at(model, v)
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = LocusOptions(frf=_frf_options(args))
-    progress = _progress_printer(args, "locus")
+    progress = _progress_printer(args, "locus", model, settings)
     if args.kind == "peak":
         from formulation.measures import parse_measure
 

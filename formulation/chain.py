@@ -37,7 +37,8 @@ class Spring:
     name: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k", check_positive(f"spring {self.name} k", self.k))
+        object.__setattr__(self, "k", check_positive(
+            f"spring {self.name + ' ' if self.name else ''}k", self.k))
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,8 @@ class Damper:
     name: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "c", check_nonnegative(f"damper {self.name} c", self.c))
+        object.__setattr__(self, "c", check_nonnegative(
+            f"damper {self.name + ' ' if self.name else ''}c", self.c))
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,8 @@ class ClearanceSpring:
     name: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "K", check_positive(f"clearance {self.name} K", self.K))
+        object.__setattr__(self, "K", check_positive(
+            f"clearance {self.name + ' ' if self.name else ''}K", self.K))
         if not isinstance(self.clearance, Clearance):
             raise InputError(f"clearance {self.name}: clearance must be a Clearance")
 

@@ -83,6 +83,13 @@ def load_model(path: str | Path):
         raise InputError(f"{path}: {exc}") from None
 
 
+def _label(table: dict, kind: str, k: int) -> str:
+    """How messages name an element: its name, or the default its parameters get (``spring0``,
+    ``clearance1``: 0-based, as formulation.chain names them)."""
+    name = table.get("name")
+    return f"{kind} {name}" if isinstance(name, str) and name else f"{kind}{k}"
+
+
 def _tables(d: dict, key: str, where: str) -> list[dict]:
     """An array of tables ([[key]] in TOML), checked: not a number, not a list of numbers."""
     value = d.get(key, [])
@@ -245,21 +252,21 @@ def _chain(d: dict) -> TorsionalChain:
     names = tuple(names)
     conns: list = []
     for k, t in enumerate(_tables(d, "spring", where)):
-        w = f"spring {k + 1}"
+        w = _label(t, "spring", k)
         _check_keys(t, {"name", "between", "k"}, w)
         conns.append(Spring(*_between(t, w), _number(t, "k", w), name=t.get("name", "")))
     for k, t in enumerate(_tables(d, "damper", where)):
-        w = f"damper {k + 1}"
+        w = _label(t, "damper", k)
         _check_keys(t, {"name", "between", "c"}, w)
         conns.append(Damper(*_between(t, w), _number(t, "c", w), name=t.get("name", "")))
     for k, t in enumerate(_tables(d, "clearance", where)):
-        w = f"clearance {k + 1}"
+        w = _label(t, "clearance", k)
         _check_keys(t, {"name", "between", "K"} | _CLEARANCE_KEYS, w)
         conns.append(ClearanceSpring(*_between(t, w), _number(t, "K", w), _clearance(t, w),
                                      name=t.get("name", "")))
     torques = []
     for k, t in enumerate(_tables(d, "torque", where)):
-        w = f"torque {k + 1}"
+        w = _label(t, "torque", k)
         _check_keys(t, {"name", "at", "mean", "amplitude", "phase", "order", "harmonic"}, w)
         at = t.get("at")
         if isinstance(at, bool) or not isinstance(at, int):

@@ -93,7 +93,7 @@ class HarmonicBalance:
             if order * q > H:
                 raise InputError(f"harmonics must be >= {order * q} to hold excitation order "
                                  f"{order} with subharmonic={q} (got {H})")
-        if N < 10 * (2 * H + 1):
+        if N < 10 * (2 * H + 1) and any(c.clearance.exact for c in eq.couplings):
             warnings.warn(f"samples={N} < 10*(2*harmonics+1) = {10 * (2 * H + 1)}: the AFT "
                           "evaluation of a nonsmooth clearance may be inaccurate", stacklevel=3)
         self.settings = settings

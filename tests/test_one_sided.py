@@ -498,7 +498,7 @@ CHAIN = ('model = "chain"\ninertias = [1.0]\n[[torque]]\nat = 0\namplitude = 0.1
     ('b_plus = 1.0\nb_minus = "inf"\n', "'b_minus' must be a number, or inf without quotes"),
     ("b_plus = 1.0\nb_minus = -inf\n", "'b_minus' must be a number >= 0 or inf"),
     ("b_plus = nan\nb_minus = inf\n", "'b_plus' must be a number >= 0 or inf"),
-    ("b_plus = -0.5\nb_minus = inf\n", "clearance 1: b_plus must be >= 0"),
+    ("b_plus = -0.5\nb_minus = inf\n", "clearance0: b_plus must be >= 0"),
     ("b_plus = inf\nb_minus = inf\n", "both inf"),
     ("b = inf\n", "no contact on either side"),
     ("b_plus = 1.0\n", "needs 'b_minus' \\(inf for a one-sided contact"),

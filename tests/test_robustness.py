@@ -183,3 +183,45 @@ def test_load_checks_the_reference_frequency(saved, tmp_path, value):
     (d / "response.json").write_text(json.dumps(meta))
     with pytest.raises(InputError, match="reference_frequency"):
         load_response(d)
+
+
+def test_open_clearance_without_preload(tmp_path, capsys):
+    """Item 8: alpha 0, no mean torque (gear rattle at zero load): point and frf work."""
+    flags = ["--alpha", "0", "--Fm", "0", "--Fp", "0.03", "--zeta", "0.025", "--b", "0.1745"]
+    assert main(["point", *flags, "--omega", "0.2"]) == 0
+    assert main(["frf", *flags, "--omega-start", "0.2", "--omega-end", "0.3", "--out",
+                 str(tmp_path / "o"), "--quiet", "--no-branch-switching"]) == 0
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("text, name", [
+    ('model = "sdof"\nharmonic = 5\n', "harmonic"),
+    ('model = "chain"\ninertias = [1.0, 1.0]\nclearance = 5\n', "clearance"),
+    ('model = "chain"\ninertias = [1.0, 1.0]\nclearance = [1, 2]\n', "clearance"),
+    ('model = "chain"\ninertias = [1.0, 1.0]\ninertia_names = 5\n', "inertia_names"),
+    ('model = "chain"\ninertias = [1.0, 1.0]\ninertia_names = "ab"\n', "inertia_names"),
+])
+def test_toml_types_checked(text, name, tmp_path, capsys):
+    """Item 9 and 14: one line, exit 2, the key named (no letters of a string as names)."""
+    f = tmp_path / "m.toml"
+    f.write_text(text)
+    _one_line(capsys, main(["point", str(f)]), 2, name)
+
+
+def test_messages_name_elements_as_their_parameters(tmp_path, capsys):
+    """Item 14: an unnamed element is called by the default name its parameters get."""
+    f = tmp_path / "m.toml"
+    f.write_text('model = "chain"\ninertias = [1.0, 1.0]\n[[spring]]\nbetween = [0, 1]\n'
+                 'k = -1.0\n')
+    line = _one_line(capsys, main(["point", str(f)]), 2, "k must be > 0")
+    assert "spring  k" not in line
+
+
+def test_no_clearance_no_nonsmooth_warning(recwarn):
+    from formulation.chain import Spring
+    from formulation.residual import build_residual
+
+    chain = TorsionalChain(inertias=(1.0, 1.0), connections=(Spring(0, 1, 1.0),),
+                           torques=(Torque(0, Excitation.single(0.0, 0.1)),))
+    build_residual(chain, HBSettings(4, 20))
+    assert not [w for w in recwarn if "nonsmooth" in str(w.message)]
