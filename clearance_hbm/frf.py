@@ -60,6 +60,9 @@ from .problem import OMEGA, HBProblem
 
 STABILITY_METHODS = ("hill", "monodromy", "both")
 
+#: largest number of unknowns of a continued curve (the correctors factor a dense Jacobian)
+JACOBIAN_LIMIT = 2500
+
 #: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
 HILL_LIMIT = 3000
 
@@ -384,6 +387,14 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         options_dict = {"vary": lens.name, "omega": float(problem.omega),
                         "start": float(start), "end": float(end)}
         value_scale = max(abs(float(start)), abs(float(end)))
+    nvar = model.ndof * settings.size
+    if nvar > JACOBIAN_LIMIT:
+        seconds = 27.0 * (nvar / 4975.0) ** 3
+        raise InputError(f"{nvar} unknowns ({model.ndof} coordinates x {settings.size} "
+                         f"coefficients) make a dense {nvar} x {nvar} Jacobian at every "
+                         f"corrector step (about {seconds:.3g} s per point; 27 s measured at "
+                         f"4975), above the limit of {JACOBIAN_LIMIT} unknowns; use fewer "
+                         "harmonics or a reduced model")
     if options.stability and options.stability_method != "monodromy":
         m = model.ndof * settings.size
         if 2 * m > HILL_LIMIT:

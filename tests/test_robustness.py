@@ -225,3 +225,53 @@ def test_no_clearance_no_nonsmooth_warning(recwarn):
                            torques=(Torque(0, Excitation.single(0.0, 0.1)),))
     build_residual(chain, HBSettings(4, 20))
     assert not [w for w in recwarn if "nonsmooth" in str(w.message)]
+
+
+def test_dense_jacobian_refused_with_an_estimate():
+    """Item 4 without stability: a 200-inertia chain at H 12 (4975 unknowns)."""
+    n = 200
+    conns = [ClearanceSpring(0, 1, 1.0, Clearance.symmetric(0.25, 0.1))]
+    conns += [Spring(i, i + 1, 1.0) for i in range(1, n - 1)]
+    chain = TorsionalChain(inertias=(1.0,) * n, connections=tuple(conns),
+                           torques=(Torque(0, Excitation.single(0.05, 0.01)),))
+    with pytest.raises(InputError, match="dense .* Jacobian .* s per point"):
+        frequency_response(chain, 0.3, 1.2, options=FRFOptions(stability=False))
+
+
+@pytest.mark.parametrize("call, text", [
+    (lambda: __import__("formulation.model_io", fromlist=["x"]).model_from_dict(None), "table"),
+    (lambda: __import__("clearance_hbm.results_io", fromlist=["x"]).save_response(None, "x"),
+     "FrequencyResponse"),
+    (lambda: __import__("clearance_hbm.validate", fromlist=["x"]).validate_response(None),
+     "FrequencyResponse"),
+    (lambda: __import__("clearance_hbm.point", fromlist=["x"]).solve_point(
+        cases.case2(), 0.6, initial="abc"), "initial"),
+    (lambda: __import__("clearance_hbm.point", fromlist=["x"]).solve_point(
+        "case2", 0.6), "model"),
+    (lambda: __import__("clearance_hbm.point", fromlist=["x"]).solve_point(
+        cases.case2(), 0.6, options=None), "options"),
+])
+def test_more_api_doors(call, text):
+    with pytest.raises(InputError, match=text):
+        call()
+
+
+def test_point_initial_file_and_broken_pipe(tmp_path):
+    """Issue 15, items 5 and 6: --initial picks a solution from a file; a closed stdout
+    (| head) is not an error."""
+    import subprocess
+    import sys
+
+    code = "import sys; from clearance_hbm.entry import main; sys.exit(main())"
+    out = subprocess.run([sys.executable, "-c", code, "point", "--case", "case2", "--omega",
+                          "0.8", "--json"], capture_output=True, text=True, check=True).stdout
+    (tmp_path / "p.json").write_text(out)
+    again = subprocess.run([sys.executable, "-c", code, "point", "--case", "case2", "--omega",
+                            "0.8", "--json", "--initial", str(tmp_path / "p.json")],
+                           capture_output=True, text=True, check=True).stdout
+    a, b = json.loads(out), json.loads(again)
+    assert np.allclose(a["coefficients"], b["coefficients"], atol=1e-10)
+    assert b["iterations"] <= 2
+    head = subprocess.run(f"{sys.executable} -c '{code}' point --case case2 --json | head -1",
+                          shell=True, capture_output=True, text=True)
+    assert "Error" not in head.stderr and "Traceback" not in head.stderr, head.stderr
