@@ -40,9 +40,22 @@ it until the pair is split by a sample or the cell is certified empty. The bisec
 the g''-bound falls below the rounding level of the series (16 eps (|c0 - level| + sum |X_k|)):
 an excursion shallower than that cannot be told from none in floating point. Such a cell
 without a sign change is counted as a (near-)tangency, reported in ``grazing`` and adds no
-interval; the interval it may hide is at most sqrt(8 rounding / |g''|) long (about 1e-8 of the
-period), the inherent conditioning of a double root. Every bracketed root is then refined by
-Newton's method on the series, safeguarded by bisection, to machine precision.
+interval; the interval it may hide is at most sqrt(8 rounding / |g''|) long (about 1e-7 in tau
+for a series whose size and curvature are comparable), the inherent conditioning of a double
+root, and changes Phi by that length times (1 - alpha) K_e / M. Every bracketed root is then
+refined by Newton's method on the series, safeguarded by bisection, to machine precision.
+
+What this does not remove. (i) Truncation: the HBM series is not the true orbit. The third
+derivative of u_e jumps at every crossing, so the series' error there falls like H^-3, and so
+does the error of the multipliers against shooting (measured: Case 2 at Omega 0.45, largest
+|mu| off by 7e-4, 7e-5, 1e-5 at H = 12, 24, 48; the 10-inertia chain at Omega 1.5 by 1e-3,
+1e-4, 1.5e-5). Where Hill's selection is right its multipliers are often closer to shooting's
+at the same H; where it is wrong (Liouville's product off) this one still has the 2 ndof
+multipliers of the orbit. (ii) Sub-sample excursions: the AFT residual sees the law only at its
+N samples (crossings between samples enter through the kink correction), while this monodromy
+sees every excursion of the series. Near grazing the two can disagree about a shallow
+excursion, and a grazing orbit is not differentiable in its initial state anyway (square-root
+sensitivity): there neither is to be trusted more than shooting with event location.
 
 Regularised law (``sharpness``: sgn ~ tanh, :mod:`formulation.clearance`). f_e' varies
 continuously, there are no intervals of constant A, and Phi' = A(t) Phi is integrated by the
@@ -120,14 +133,6 @@ class MonodromyResult:
 
 
 # -- roots of a trigonometric polynomial ----------------------------------------------------------
-def _bounds(c: np.ndarray) -> tuple[float, float, float]:
-    """(max|g''|, max|g'''|, rounding level) of the series c in tau, from its harmonics."""
-    amp = fourier.amplitudes(c)
-    k = np.arange(1, amp.size + 1, dtype=float)
-    rounding = 16.0 * _EPS * (abs(c[0]) + float(amp.sum()))
-    return float(np.sum(k**2 * amp)), float(np.sum(k**3 * amp)), rounding
-
-
 def _series(c: np.ndarray, tau: np.ndarray, derivative: bool = False
             ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The series c (2H+1,) at tau, and its tau-derivative if asked (one table of cos, sin)."""
@@ -141,10 +146,11 @@ def _series(c: np.ndarray, tau: np.ndarray, derivative: bool = False
     return value, cos @ (k * c[2::2]) - sin @ (k * c[1::2])
 
 
-def _refine(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, glo: np.ndarray) -> np.ndarray:
-    """Roots of the series c in the brackets [lo, hi] (a sign change across each): Newton on
-    the series itself, falling back to bisection whenever a step leaves the bracket, so it
-    converges to machine precision from any bracket, all brackets at once."""
+def _refine(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            glo: np.ndarray) -> np.ndarray:
+    """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each; one level
+    per bracket): Newton on the series itself, falling back to bisection whenever a step
+    leaves the bracket, so it converges to machine precision from any bracket, all at once."""
     neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
     lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
     x = 0.5 * (lo + hi)
@@ -152,6 +158,7 @@ def _refine(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, glo: np.ndarray) -> n
     active = np.ones(x.size, dtype=bool)
     for _ in range(_NEWTON_ITERATIONS):
         g, d = _series(c, x[active], derivative=True)
+        g = g - level[active]
         xa, la, ha = x[active], lo[active], hi[active]
         with np.errstate(divide="ignore", invalid="ignore"):
             step = g / d
@@ -172,6 +179,63 @@ def _refine(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, glo: np.ndarray) -> n
     return x
 
 
+def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(roots, grazing) of c(tau) = level for each of ``levels``: all levels in one pass of
+    the certified classification (module docstring) and one vectorised Newton."""
+    H = (c.size - 1) // 2
+    L = levels.size
+    if H == 0 or L == 0:
+        return [(np.empty(0), np.empty(0)) for _ in range(L)]
+    dc = c @ fourier.derivative(H).T
+    amp = fourier.amplitudes(c)
+    k = np.arange(1, H + 1, dtype=float)
+    m2 = float(np.sum(k**2 * amp))  # >= max |g''|
+    m3 = float(np.sum(k**3 * amp))  # >= max |g'''|
+    # what one evaluation of the series can resolve, per level
+    rounding = 16.0 * _EPS * (np.abs(c[0] - levels) + float(amp.sum()))
+    n = _GRID_PER_HARMONIC * (2 * H + 1)
+    h = 2.0 * np.pi / n
+    g, dg = fourier.sample(c, n), fourier.sample(dc, n)
+    which = np.repeat(np.arange(L), n)  # the level of every cell
+    a = np.tile(np.arange(n) * h, L)
+    # cell i is [tau_i, tau_(i+1)], the last one wrapping round to 2 pi
+    ga = (g[None, :] - levels[:, None]).ravel()
+    gb = (np.roll(g, -1)[None, :] - levels[:, None]).ravel()
+    da, db = np.tile(dg, L), np.tile(np.roll(dg, -1), L)
+    found: list[tuple[np.ndarray, ...]] = []
+    grazing: list[tuple[np.ndarray, np.ndarray]] = []
+    while a.size:
+        b = a + h
+        change = (ga > 0.0) != (gb > 0.0)
+        monotone = (np.sign(da) == np.sign(db)) & \
+            (np.minimum(np.abs(da), np.abs(db)) > 0.125 * h * h * m3)
+        empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > 0.125 * h * h * m2)
+        take = change & monotone
+        found.append((a[take], b[take], ga[take], which[take]))
+        rest = ~(take | empty | monotone)
+        leaf = rest & ((0.125 * h * h * m2 <= rounding[which])
+                       | (np.count_nonzero(rest) > _MAX_CELLS))
+        # nothing more to certify in floating point: a sign change still brackets a root (an
+        # odd number of them within one rounding-sized cell), no sign change is a tangency
+        final = leaf & change
+        found.append((a[final], b[final], ga[final], which[final]))
+        touch = leaf & ~change
+        grazing.append((a[touch] + 0.5 * h, which[touch]))
+        rest &= ~leaf
+        a, ga, gb, da, db, which = (v[rest] for v in (a, ga, gb, da, db, which))
+        h *= 0.5
+        mid = a + h
+        gm, dm = _series(c, mid, derivative=True)
+        gm = gm - levels[which]
+        a, which = np.concatenate([a, mid]), np.concatenate([which, which])
+        ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
+        da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
+    lo, hi, glo, owner = (np.concatenate(v) for v in zip(*found))
+    roots = np.mod(_refine(c, levels[owner], lo, hi, glo), 2.0 * np.pi) if lo.size else lo
+    gz, gz_owner = (np.concatenate(v) for v in zip(*grazing))
+    return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i])) for i in range(L)]
+
+
 def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Every tau in [0, 2 pi) where the series [c0, c1, s1, ..., cH, sH] equals ``level``.
 
@@ -183,48 +247,7 @@ def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarr
     c = np.array(coefficients, dtype=float).ravel()
     if c.size % 2 != 1:
         raise InputError(f"coefficients must have 2H+1 entries (got {c.size})")
-    c[0] -= level
-    H = (c.size - 1) // 2
-    if H == 0:
-        return np.empty(0), np.empty(0)
-    dc = c @ fourier.derivative(H).T
-    m2, m3, rounding = _bounds(c)
-    n = _GRID_PER_HARMONIC * (2 * H + 1)
-    h = 2.0 * np.pi / n
-    g, dg = fourier.sample(c, n), fourier.sample(dc, n)
-    a = np.arange(n) * h
-    ga, gb = g, np.roll(g, -1)  # cell i is [tau_i, tau_(i+1)], the last one wraps to 2 pi
-    da, db = dg, np.roll(dg, -1)
-    brackets: list[tuple[np.ndarray, ...]] = []
-    grazing: list[np.ndarray] = []
-    while a.size:
-        b = a + h
-        change = (ga > 0.0) != (gb > 0.0)
-        monotone = (np.sign(da) == np.sign(db)) & \
-            (np.minimum(np.abs(da), np.abs(db)) > 0.125 * h * h * m3)
-        empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > 0.125 * h * h * m2)
-        take = change & monotone
-        brackets.append((a[take], b[take], ga[take]))
-        rest = ~(take | empty | monotone)
-        leaf = 0.125 * h * h * m2 <= rounding or np.count_nonzero(rest) > _MAX_CELLS
-        if leaf:
-            # no more to certify in floating point: a sign change still brackets a root (an
-            # odd number of them within one rounding-sized cell), no sign change is a tangency
-            brackets.append((a[rest & change], b[rest & change], ga[rest & change]))
-            grazing.append(a[rest & ~change] + 0.5 * h)
-            break
-        a, ga, gb, da, db = a[rest], ga[rest], gb[rest], da[rest], db[rest]
-        h *= 0.5
-        mid = a + h
-        gm, dm = _series(c, mid, derivative=True)
-        a = np.concatenate([a, mid])
-        ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
-        da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-    lo, hi, glo = (np.concatenate(v) for v in zip(*brackets))
-    roots = _refine(c, lo, hi, glo) if lo.size else lo
-    roots = np.sort(np.mod(roots, 2.0 * np.pi))
-    graze = np.sort(np.concatenate(grazing)) if grazing else np.empty(0)
-    return roots, graze
+    return _level_roots(c, np.array([float(level)]))[0]
 
 
 # -- the monodromy matrix -------------------------------------------------------------------------
@@ -315,10 +338,11 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     for e, (cp, u) in enumerate(zip(eq.couplings, lin.u)):
         if not cp.clearance.exact:
             continue
-        for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus)):
-            if not math.isfinite(level):
-                continue  # the open side of a one-sided contact: nothing to cross
-            r, gz = series_roots(u, level)
+        # the open side of a one-sided contact (an infinite gap) has nothing to cross
+        sides = [(lev, level) for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus))
+                 if math.isfinite(level)]
+        found = _level_roots(u, np.array([level for _, level in sides]))
+        for (lev, _), (r, gz) in zip(sides, found):
             times.append(r)
             owner.append(np.full(r.size, e))
             side.append(np.full(r.size, lev))
