@@ -387,14 +387,6 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
         options_dict = {"vary": lens.name, "omega": float(problem.omega),
                         "start": float(start), "end": float(end)}
         value_scale = max(abs(float(start)), abs(float(end)))
-    nvar = model.ndof * settings.size
-    if nvar > JACOBIAN_LIMIT:
-        seconds = 27.0 * (nvar / 4975.0) ** 3
-        raise InputError(f"{nvar} unknowns ({model.ndof} coordinates x {settings.size} "
-                         f"coefficients) make a dense {nvar} x {nvar} Jacobian at every "
-                         f"corrector step (about {seconds:.3g} s per point; 27 s measured at "
-                         f"4975), above the limit of {JACOBIAN_LIMIT} unknowns; use fewer "
-                         "harmonics or a reduced model")
     if options.stability and options.stability_method != "monodromy":
         m = model.ndof * settings.size
         if 2 * m > HILL_LIMIT:
@@ -403,6 +395,14 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
                              f"at every point (about {seconds:.3g} s each; 0.15 s measured at 450)"
                              f", above the limit of {HILL_LIMIT}; use --no-stability (or "
                              "stability=False), or fewer harmonics")
+    nvar = model.ndof * settings.size
+    if nvar > JACOBIAN_LIMIT:
+        seconds = 27.0 * (nvar / 4975.0) ** 3
+        raise InputError(f"{nvar} unknowns ({model.ndof} coordinates x {settings.size} "
+                         f"coefficients) make a dense {nvar} x {nvar} Jacobian at every "
+                         f"corrector step (about {seconds:.3g} s per point; 27 s measured at "
+                         f"4975), above the limit of {JACOBIAN_LIMIT} unknowns; use fewer "
+                         "harmonics or a reduced model")
     if options.branch_switching and options.max_period > settings.subharmonic:
         # the deepest switched branch has max_period / q times the harmonics and samples
         factor = 2 ** int(math.log2(options.max_period // settings.subharmonic))

@@ -23,7 +23,6 @@ STUDIES: dict[str, str] = {
     "nmax": "nmax_convergence",
     "timing": "computation_time",
     "nlvib": "nlvib_examples",
-    "clutch-design": "clutch_design",
     "subharmonic-map": "subharmonic_map",
 }
 
