@@ -543,6 +543,17 @@ def _write_result(out: str, write) -> list:
     return [target / os.path.relpath(f, d) for f in files]
 
 
+def _frequency_range(args: argparse.Namespace, model) -> tuple[float, float]:
+    """--omega-start / --omega-end (defaults FRF_RANGE), checked, in the user's unit."""
+    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
+    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
+    for name, v in (("omega-start", start), ("omega-end", end)):
+        if v <= 0:
+            raise InputError(f"{name} must be > 0 (got {v:g})")
+        _check_omega(name, v, args.omega_unit, model.reference_frequency())
+    return start, end
+
+
 def _report_curve(args: argparse.Namespace, response) -> int:
     """Write a curve's files and print (or --json) its summary; frf and curve alike."""
     from clearance_hbm.plots import plot_frequency_response
@@ -605,12 +616,7 @@ def run_frf(args: argparse.Namespace) -> int:
 
     model = model_from_args(args, FRF_CASE)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
-    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
-    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
-    for name, v in (("omega-start", start), ("omega-end", end)):
-        if v <= 0:
-            raise InputError(f"{name} must be > 0 (got {v:g})")
-        _check_omega(name, v, args.omega_unit, model.reference_frequency())
+    start, end = _frequency_range(args, model)
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
     progress = _progress_printer(args, "frf", model, settings)
@@ -665,12 +671,7 @@ def run_peaks(args: argparse.Namespace) -> int:
     for name in names:
         ParameterLens.of(model, name)
     parse_measure(args.measure, model, settings)  # bad input before any work
-    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
-    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
-    for name, v in (("omega-start", start), ("omega-end", end)):
-        if v <= 0:
-            raise InputError(f"{name} must be > 0 (got {v:g})")
-        _check_omega(name, v, args.omega_unit, model.reference_frequency())
+    start, end = _frequency_range(args, model)
     scale = 1.0 if args.omega_unit == "rad/s" else model.reference_frequency()
     options = _frf_options(args)
     progress = _progress_printer(args, "peaks", model, settings)
@@ -718,12 +719,7 @@ def run_locus(args: argparse.Namespace) -> int:
 
     model = model_from_args(args, FRF_CASE)
     settings = HBSettings(args.harmonics, args.samples, args.subharmonic)
-    start = FRF_RANGE[0] if args.omega_start is None else args.omega_start
-    end = FRF_RANGE[1] if args.omega_end is None else args.omega_end
-    for name, v in (("omega-start", start), ("omega-end", end)):
-        if v <= 0:
-            raise InputError(f"{name} must be > 0 (got {v:g})")
-        _check_omega(name, v, args.omega_unit, model.reference_frequency())
+    start, end = _frequency_range(args, model)
     lens = ParameterLens.of(model, args.vary)  # bad names and ranges fail before any work
     for v in (args.start, args.end):
         lens.model_at(model, v)

@@ -227,40 +227,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m clearance_hbm.cli_sweep ARGS`` = ``clearance-hbm sweep ARGS``, with the same
-    error handling (one line, exit 2 for bad input)."""
-    import os
+    """``python -m clearance_hbm.cli_sweep ARGS`` = ``clearance-hbm sweep ARGS`` (the command
+    line's own error handling: one line, exit 2 for bad input, 130 when interrupted)."""
+    from .cli import main as cli_main
 
-    from .cli import _Parser
-
-    parser = _Parser(prog="clearance-hbm")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_parser(sub)
-    try:
-        args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    from continuation.interrupts import deferred
-    from formulation.errors import ConvergenceError
-
-    try:
-        with deferred():
-            return run(args)
-    except KeyboardInterrupt:
-        print("clearance-hbm sweep: interrupted", file=sys.stderr)
-        return 130
-    except ConvergenceError as exc:
-        print(f"clearance-hbm sweep: not converged: {exc}", file=sys.stderr)
-        return 1
-    except InputError as exc:
-        print(f"clearance-hbm sweep: error: {exc}", file=sys.stderr)
-        return 2
-    except Exception as exc:
-        if os.environ.get("CLEARANCE_HBM_DEBUG"):
-            raise
-        print(f"clearance-hbm sweep: internal error ({type(exc).__name__}): {exc} "
-              "(set CLEARANCE_HBM_DEBUG=1 for the traceback)", file=sys.stderr)
-        return 3
+    return cli_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
