@@ -157,7 +157,7 @@ def test_crossings_of_real_orbits_match_brute_force_sampling():
     """Every crossing the series has (sign changes on 2^18 samples, an independent count) is
     found, and each is a root of the series to rounding."""
     for model, omega in ((get_case("fig14"), 0.686), (get_case("fig12"), 1.4),
-                         (load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml")), 0.62)):
+                         (load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml")), 0.8)):
         w = omega * model.reference_frequency()
         sol = solve_point(model, w, settings(12))
         assert sol.converged
@@ -273,7 +273,7 @@ def test_liouville_product_is_exact(name, Omega, q):
 
 # -- against shooting -----------------------------------------------------------------------------
 SDOF = [
-    # name, Omega, q; (measured |mu|: monodromy vs shooting)
+    # name, Omega, q
     ("fig14", 0.6, 1),    # stable, complex pair
     ("fig14", 0.686, 1),  # stable, complex pair, four crossings
     ("fig14", 0.3, 1),    # unstable, mu < -1 (period doubling)
@@ -375,6 +375,23 @@ def test_ten_inertia_chain_agrees_with_shooting(Omega):
     assert r.crossings.size > 0 and r.multipliers.size == 18
 
 
+def test_chain_period_doubling_that_hill_misses_at_h12():
+    """The 10-inertia chain with dampers c = 0.1 at Omega 0.753 is unstable, a multiplier
+    below -1 (shooting: -1.1807). At H = 12 Hill's selection there misses Liouville's product
+    by 0.7 and reports a stable orbit (largest |mu| 0.846, measured); the monodromy of the same
+    H = 12 orbit gives -1.1686 (truncation 1.2e-2), and at H = 24 agrees to 1e-3."""
+    model = ten_dof_chain(0.1)
+    w = 0.753 * model.reference_frequency()
+    coarse = solve_point(model, w, HBSettings(12, 256))
+    assert coarse.converged
+    r12 = solution_monodromy(coarse)
+    assert r12.liouville_error < 1e-10
+    assert not r12.stable and r12.multipliers[0].real < -1.1 and r12.multipliers[0].imag == 0
+    sol = refined(model, coarse)  # H = 24 from the H = 12 coefficients
+    r, sh = against_shooting(model, w, sol.coefficients)
+    assert not sh.stable and abs(r12.max_abs - sh.max_multiplier) < 0.02
+
+
 def test_one_sided_contact_agrees_with_shooting():
     """A stop (b_minus = inf): only the transition at +b_plus exists and is crossed. Skipped on
     a tree whose clearance law has no one-sided contact."""
@@ -396,7 +413,7 @@ def smooth_case2(sharpness: float) -> SdofModel:
 
 
 def test_magnus_is_fourth_order():
-    """Halving the step divides the change of Phi by 16 (measured 15.9-16.0 over 100 ... 1600
+    """Halving the step divides the change of Phi by 16 (measured 15.9-16.0 from 100 to 3200
     steps): the two-point Gauss Magnus method has global order 4."""
     model = smooth_case2(30.0)
     sol = solve_point(model, 0.45, settings(12))
