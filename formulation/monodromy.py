@@ -77,6 +77,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
+from threadpoolctl import ThreadpoolController
 
 from . import fourier
 from .equations import Model, NumericEquations, numeric_equations
@@ -88,6 +89,17 @@ _MAX_CELLS = 1 << 16  # safety cap on unresolved cells (a nearly constant g at t
 _NEWTON_ITERATIONS = 60
 _GAUSS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
 _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (default steps)
+_THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
+
+
+def _one_blas_thread():
+    """A context with BLAS limited to one thread. The matrices here are 2 ndof square (a few
+    dozen rows at most), where threads only cost: on a loaded machine, OpenBLAS threads that
+    wait for a core made a 2 x 2 Magnus run 100 times slower (measured). A cached controller
+    switches in about 10 us (threadpool_limits itself takes about 1 ms)."""
+    if not _THREADS:
+        _THREADS.append(ThreadpoolController())
+    return _THREADS[0].limit(limits=1, user_api="blas")
 
 
 @dataclass(frozen=True)
@@ -277,7 +289,7 @@ class _Linearisation:
         self.terms = np.array([-np.outer(Minv @ cp.direction * cp.stiffness, cp.selector)
                                for cp in eq.couplings]).reshape(len(eq.couplings), n, n)
         self.u = np.array([cp.selector @ coefficients for cp in eq.couplings]
-                          ).reshape(len(eq.couplings), -1)
+                          ).reshape(len(eq.couplings), coefficients.shape[1])
 
     def at(self, tau: np.ndarray) -> np.ndarray:
         """A at the instants tau (k,) -> (k, 2n, 2n), slopes from the orbit's series there."""
@@ -311,7 +323,7 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     Parameters
     ----------
     model : any model (sdof, 2-dof, chain); exact and regularised clearances, asymmetric
-        transitions and alpha = 0 alike.
+        transitions, one-sided contacts and alpha = 0 alike.
     omega : excitation frequency w (rad/s, the model's time unit).
     coefficients : (ndof, 2H+1) Fourier coefficients [c0, c1, s1, ..., cH, sH] in harmonics of
         w / q, as :class:`formulation.solution.HBMSolution` holds them (1-D allowed for ndof 1).
@@ -327,7 +339,15 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     omega = check_positive("omega", omega)
     q = check_int("subharmonic", subharmonic, 1)
     a = _check_coefficients(model, coefficients)
+    if steps is not None:
+        steps = check_int("steps", steps, 1)
     eq = numeric_equations(model)
+    with _one_blas_thread():
+        return _monodromy(eq, omega, a, q, steps)
+
+
+def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
+               steps: int | None) -> MonodromyResult:
     lin = _Linearisation(eq, a)
     H = (a.shape[1] - 1) // 2
     period = q * 2.0 * np.pi / omega
@@ -362,27 +382,26 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
         # (robust to coincident or duplicated crossing times, which give empty intervals)
         A = lin.at(left + 0.5 * width)
         E = expm(A * (width * dt_dtau)[:, None, None])
-        method, count = "piecewise-exact", width.size
+        method = "piecewise-exact"
     else:
         if steps is None:
             D = fourier.derivative(H).T
-            speed = max(float(np.max(np.abs(fourier.sample(
-                (cp.selector @ a) @ D, _GRID_PER_HARMONIC * (2 * H + 1))))) *
-                cp.clearance.sharpness for cp in smooth)
+            grid = _GRID_PER_HARMONIC * (2 * H + 1)
+            speed = max(float(np.max(np.abs(fourier.sample((cp.selector @ a) @ D, grid))))
+                        * cp.clearance.sharpness for cp in smooth)
             # the slope's transition lasts ~ 1/(sharpness |u'|) in tau
             steps = max(16 * (2 * H + 1),
                         math.ceil(_MAGNUS_PER_TRANSITION * 2.0 * np.pi * speed))
-        steps = check_int("steps", steps, 1)
         # each interval of constant exact stages gets its share of the steps (at least one)
         per = np.maximum(1, np.ceil(steps * width / (2.0 * np.pi)).astype(int))
         h = np.repeat(width / per, per)
-        start = np.repeat(left, per) + h * (np.arange(h.size) - np.repeat(np.cumsum(per) - per,
-                                                                          per))
+        local = np.arange(h.size) - np.repeat(np.cumsum(per) - per, per)  # step within interval
+        start = np.repeat(left, per) + h * local
         A1, A2 = lin.at(start + _GAUSS[0] * h), lin.at(start + _GAUSS[1] * h)
         hd = (h * dt_dtau)[:, None, None]
         Om = 0.5 * hd * (A1 + A2) + (math.sqrt(3.0) / 12.0) * hd**2 * (A2 @ A1 - A1 @ A2)
         E = expm(Om)
-        method, count = "magnus4", h.size
+        method = "magnus4"
     Phi = _ordered_product(E)
     mu = np.linalg.eigvals(Phi)
     mu = mu[np.argsort(-np.abs(mu), kind="stable")]
@@ -390,7 +409,7 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     liouville = float(abs(logdet + lin.damping_trace * period))
     graze = np.sort(cat(grazes)) * dt_dtau
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze, period, liouville,
-                           method, int(count))
+                           method, int(E.shape[0]))
 
 
 def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:

@@ -224,6 +224,15 @@ def test_linear_chain_is_the_matrix_exponential():
     np.testing.assert_allclose(r.monodromy, Phi, rtol=0, atol=1e-11 * np.abs(Phi).max())
 
 
+def test_a_model_without_clearances_is_one_exponential():
+    chain = TorsionalChain((1.0, 2.0), (Spring(0, 1, 1.0), Damper(0, 1, 0.1)),
+                           (Torque(0, Excitation.single(0.0, 0.1)),))
+    r = orbit_monodromy(chain, 0.7, np.full((chain.ndof, 5), 0.01))
+    assert r.steps == 1 and r.crossings.size == 0
+    Phi = linear_closed_form(chain, 0.7, 1)
+    np.testing.assert_allclose(r.monodromy, Phi, rtol=0, atol=1e-13 * np.abs(Phi).max())
+
+
 def test_multipliers_do_not_depend_on_where_the_period_starts():
     """x(tau + s) has the monodromy Phi(T + s, s), similar to Phi(T, 0): the same multipliers
     although every crossing sits elsewhere on the root-finding grid."""
@@ -342,7 +351,7 @@ def test_period_two_branch_of_fig12_agrees_with_shooting():
 
 
 @pytest.mark.parametrize("Omega, H, active", [
-    (0.45, 24, {0}), pytest.param(0.62, 48, {0, 1}, marks=pytest.mark.slow), (0.8, 24, {0, 1})])
+    (0.45, 24, {0}), (0.62, 48, {0, 1}), (0.8, 24, {0, 1})])
 def test_clutch_and_gear_agrees_with_shooting(Omega, H, active):
     """Two clearances, an asymmetric clutch (b_plus 0.15, b_minus 0.1) and a backlash with
     alpha = 0, 2 relative DOF. At 0.62 (a complex pair outside the unit circle, eight
