@@ -218,9 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"(default {FRF_RANGE[1]})")
     loc.add_argument("--omega-unit", choices=("dimensionless", "rad/s"), default="dimensionless")
     _curve_options(loc)
-    from clearance_hbm import cli_sweep
+    from clearance_hbm import cli_optimise, cli_sweep
 
     cli_sweep.add_parser(sub)
+    cli_optimise.add_parser(sub)
     val = sub.add_parser("validate", help="re-check a saved frf result by shooting: HBM vs "
                          "time-domain max/min/mean and Hill vs monodromy stability")
     val.add_argument("result_dir", help="directory written by clearance-hbm frf --out")
@@ -759,6 +760,12 @@ def run_locus(args: argparse.Namespace) -> int:
     return 0 if all(lc.success for lc in result.loci) else 1
 
 
+def _run_optimise(args: argparse.Namespace) -> int:
+    from clearance_hbm import cli_optimise
+
+    return cli_optimise.run(args)
+
+
 def _run_sweep(args: argparse.Namespace) -> int:
     from clearance_hbm import cli_sweep
 
@@ -815,7 +822,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with deferred():
             return {"point": run_point, "simulate": run_simulate, "frf": run_frf,
                     "curve": run_curve, "locus": run_locus, "peaks": run_peaks,
-                    "sweep": _run_sweep,
+                    "sweep": _run_sweep, "optimise": _run_optimise,
                     "validate": run_validate,
                     "study": run_study_command}[args.command](args)
     except KeyboardInterrupt:

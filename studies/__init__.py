@@ -23,6 +23,7 @@ STUDIES: dict[str, str] = {
     "nmax": "nmax_convergence",
     "timing": "computation_time",
     "nlvib": "nlvib_examples",
+    "clutch-design": "clutch_design",
     "subharmonic-map": "subharmonic_map",
 }
 
