@@ -19,8 +19,8 @@ Prints, all measured in this one run (machine-dependent; compare ratios, not sec
 
 Run: python benchmarks/bench_optimise.py [--problem absorber|travel] [--grid N]
      [--harmonics H] [--variants all|default] [--json FILE]
-The full run (both problems, every variant, 21 x 21) takes about 30-60 minutes on two cores,
-nearly all of it in the brute-force grids.
+The full run (both problems, every variant, 21 x 21) took 25 minutes on a shared two-core
+machine (up to an hour under load), nearly all of it in the brute-force grids.
 """
 
 from __future__ import annotations

@@ -27,20 +27,28 @@ on an active set of peaks that full frequency responses keep up to date:
 - :mod:`~optimisation.brute_force`: the independent check (grids of full responses);
 - :mod:`~optimisation.examples`: the two check problems of the tests and the benchmark.
 
-Choices, and what measured them (``benchmarks/bench_optimise.py``; the numbers are in its
-output and in the report of issue 10):
+Choices, and what measured them (``benchmarks/bench_optimise.py``, H = 6, the two check
+problems of :mod:`~optimisation.examples`, CPU seconds on a shared two-core machine, one run):
 
 - An outer loop of small NLPs over the tracked set, not one NLP whose Callback computes a full
-  response at every evaluation: a full response costs one to a few seconds, a tracked
-  evaluation (a few Newton steps per peak from a first-order prediction) a few hundredths,
-  and IPOPT evaluates the rows 10-40 times per round; the set of peaks changes a few times
-  along the path, which one full response per round detects. A full response after every 3
-  NLP iterations instead of at the NLP's convergence (``refresh_every=3``) took more rounds
-  and more responses on both check problems and did not confirm within 8 rounds.
-- IPOPT (limited-memory Hessian) is the default; sqpmethod (qrqp, limited-memory BFGS) reached
-  the same optima with a similar number of responses.
-- A 3 x 3 start grid (corners and centre) by default; a 2 x 2 grid found the same optima of
-  both check problems with fewer responses, at the risk of missing an interior basin.
+  response at every evaluation: a full response costs 0.5-2 s, a tracked evaluation (a few
+  Newton steps per peak from a first-order prediction) a few hundredths, and IPOPT evaluates
+  the rows 10-40 times per round; the set of peaks changes a few times along the path, which
+  one full response per round detects. A full response every 3 NLP iterations instead of at
+  the NLP's convergence (``refresh_every=3``) did not confirm its optimum within 8 rounds on
+  either problem (18 responses each, against 14 and 12).
+- IPOPT (limited-memory Hessian) is the default: IPOPT 8.2 s / 14 responses (absorber) and
+  7.0 s / 12 (travel); sqpmethod (qrqp, limited-memory BFGS) reached the same optima with
+  9.8 s / 17 and 10.9 s / 15.
+- A 3 x 3 start grid (corners and centre) by default, its responses without stability: a
+  2 x 2 grid did not confirm the absorber's optimum (0.10902 against 0.10719) and saved
+  little; with the grid's responses computed with stability and branch switching (an
+  earlier run of the benchmark) the whole optimisation took 13.2 s and 16.9 s instead of 8.2
+  s and 7.0 s, for nothing the ranking of start designs needed.
+- Against the 21 x 21 brute-force grid (:mod:`~optimisation.brute_force`: 380 s and 880 s):
+  46x and 125x faster, 35x and 60x against its responses with the objective at their points
+  only, 26x and 44x against its frequency responses alone; both optima better than the
+  grid's best feasible design (0.107185 against 0.111743; 1.068946 against 1.069209).
 """
 
 from .optimise import OptimiseOptions, optimise

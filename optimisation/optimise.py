@@ -2,8 +2,9 @@
 its design) until a full response confirms the NLP's optimum.
 
 1. Start. The design box is sampled on a grid of ``grid`` points per variable (corners
-   included); at each design every load case's full response is computed and the objective
-   and the constraints are read off the sampled branch points. The best feasible design (the
+   included); at each design every load case's frequency response is computed (its period-1
+   branches, without stability, unless ``grid_stability``) and the objective and the
+   constraints are read off the sampled branch points. The best feasible design (the
    least violating one if none is) starts the rounds; ``starts > 1`` runs rounds from that
    many of the best.
 2. Round. At the current design the full response is scanned (:func:`optimisation.scan.scan`):
@@ -64,8 +65,11 @@ class OptimiseOptions:
     region, a share of each variable's range either side of the design (doubled after a
     round that ended on it and whose full response delivered at least 3/4 of the decrease
     the NLP promised, halved when it delivered less than 1/4 or showed the design worse).
-    tol : relative agreement of the NLP's level and the full response's highest value that
-    confirms an optimum. feasibility_tol : relative constraint violation accepted."""
+    grid_stability : the start grid's responses with Hill's stability and branch switching
+    (False: their period-1 branches only, about half the cost; the start design's response
+    is then computed again in full). tol : relative agreement of the NLP's level and the full
+    response's highest value that confirms an optimum. feasibility_tol : relative constraint
+    violation accepted."""
 
     solver: str = "ipopt"
     grid: int = 3
@@ -75,6 +79,7 @@ class OptimiseOptions:
     max_iter: int = 60
     window: float = 0.5
     radius: float = 0.25
+    grid_stability: bool = False
     tol: float = 1e-6
     feasibility_tol: float = 1e-6
 
@@ -146,7 +151,7 @@ def optimise(problem: DesignProblem, options: OptimiseOptions = OptimiseOptions(
     grid: list[GridPoint] = []
     kept: dict[int, list] = {}
     for i, mu in enumerate(_grid(problem, options.grid)):
-        cases = responses_at(problem, mu, run.counter)
+        cases = responses_at(problem, mu, run.counter, options.grid_stability)
         objective, margins = sampled_values(problem, mu, cases)
         point = GridPoint(mu, objective, margins, all(c.covered for c in cases))
         grid.append(point)
@@ -157,7 +162,8 @@ def optimise(problem: DesignProblem, options: OptimiseOptions = OptimiseOptions(
     order = sorted(range(len(grid)), key=lambda i: _rank(grid[i].objective, grid[i].violation,
                                                          grid[i].complete, ftol))
     chosen = order[: options.starts]
-    kept = {i: kept[i] for i in chosen}  # the other grid responses are not needed again
+    # the other grid responses are not needed again, nor these without their stability
+    kept = {i: kept[i] if options.grid_stability else None for i in chosen}
     best: tuple | None = None
     for k, i in enumerate(chosen):
         outcome = _descend(run, grid[i].mu, kept[i], k)

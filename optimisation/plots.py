@@ -12,7 +12,7 @@ from clearance_hbm.plots import stability_runs
 from formulation.measures import parse_measure
 
 from .problem import MEASURE
-from .scan import OBJECTIVE, Scan
+from .scan import MAXIMA, OBJECTIVE, Scan
 
 if TYPE_CHECKING:
     from .result import OptimisationResult
@@ -45,7 +45,7 @@ def draw_response(ax, result: "OptimisationResult", scan: Scan, case: int, colou
                     label=None if labelled else label)
             labelled = True
     pts = [(it.omega * unit_scale, it.value) for it in scan.items
-           if it.role == OBJECTIVE and it.case == case]
+           if it.role == OBJECTIVE and it.case == case and it.kind in MAXIMA]
     if pts:
         ax.plot(*zip(*pts), "o", ms=4, mfc="none", mec=colour, ls="none")
         top = max(pts, key=lambda p: p[1])
@@ -93,12 +93,13 @@ def plot_responses(result: "OptimisationResult", path: str | Path,
 
 def plot_design_path(result: "OptimisationResult", path: str | Path,
                      grid: Sequence[tuple[np.ndarray, float, Sequence[float]]] | None = None,
-                     title: str | None = None) -> Path:
+                     title: str | None = None, labels: Sequence[str] | None = None) -> Path:
     """The path of the design over a map of the objective: filled contours of ``grid`` (rows
     (mu, objective, margins), margins sign (value - limit) / scale per constraint, <= 0 met;
     default the coarse start grid), each constraint's boundary (margin 0) as a labelled line
     with its infeasible designs crossed, every NLP iterate (dots) and the accepted designs
-    joined in order, start and optimum marked. With one variable, the objective against it."""
+    joined in order, start and optimum marked. With one variable, the objective against it.
+    ``labels``: the constraints' names in the legend (default their texts)."""
     plt = _pyplot()
     problem = result.problem
     if grid is None:
@@ -138,11 +139,12 @@ def plot_design_path(result: "OptimisationResult", path: str | Path,
             if ok.sum() >= 3 and np.nanmin(m) < 0.0 < np.nanmax(m):
                 ax.tricontour(mus[ok, 0], mus[ok, 1], m[ok], levels=[0.0], colors="tab:red",
                               linewidths=1.4, linestyles=[styles[j % len(styles)]])
+                name = labels[j] if labels is not None and j < len(labels) else c.text
                 ax.plot([], [], color="tab:red", ls=styles[j % len(styles)],
-                        label=f"boundary of {c.text}")
+                        label=f"boundary: {name}")
         if bad.any():
-            ax.plot(mus[bad, 0], mus[bad, 1], "x", color="tab:red", ms=4, ls="none",
-                    clip_on=False, label="infeasible map designs")
+            ax.plot(mus[bad, 0], mus[bad, 1], "x", color="tab:red", ms=3, ls="none",
+                    alpha=0.6, clip_on=False, label="infeasible map designs")
         if len(nlp):
             ax.plot(nlp[:, 0], nlp[:, 1], ".", color="white", ms=2.5, alpha=0.8,
                     label="NLP iterates")

@@ -27,7 +27,7 @@ so it is never below what the response shows.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -123,8 +123,12 @@ class Scan:
         return all(c.covered for c in self.cases)
 
 
-def responses_at(problem: DesignProblem, mu: np.ndarray, counter: Counter) -> list[CaseResponse]:
-    """Every load case's frequency response(s) at design ``mu``."""
+def responses_at(problem: DesignProblem, mu: np.ndarray, counter: Counter,
+                 stability: bool = True) -> list[CaseResponse]:
+    """Every load case's frequency response(s) at design ``mu`` (``stability`` False: without
+    Hill's method and branch switching, the period-1 branches only, for the start grid)."""
+    options = problem.frf if stability else \
+        replace(problem.frf, stability=False, branch_switching=False)
     out = []
     for case in range(len(problem.load_cases)):
         model = problem.model_at(case, mu)
@@ -137,8 +141,7 @@ def responses_at(problem: DesignProblem, mu: np.ndarray, counter: Counter) -> li
         notes: list[str] = []
         for start, end in (ends, ends[::-1]):
             try:
-                runs.append(frequency_response(model, start, end, problem.settings,
-                                               problem.frf))
+                runs.append(frequency_response(model, start, end, problem.settings, options))
                 counter.responses += 1
             except (InputError, RuntimeError) as exc:  # no solution found at the start
                 notes.append(f"response from {start:.6g} rad/s: {exc}")

@@ -107,7 +107,7 @@ def rig_problem(settings: HBSettings) -> tuple[DesignProblem, dict]:
 
 
 def _part(study: runner.Study, key: str, problem: DesignProblem, options: OptimiseOptions,
-          n_grid: int, unit_scale: float, unit: str) -> None:
+          n_grid: int, unit_scale: float, unit: str, labels: list[str]) -> None:
     """Optimise, check by brute force, write the figures and numbers of one part."""
     result = optimise(problem, options, progress=lambda s: study.log(f"{key}: {s}", every=2))
     p = result.parameters
@@ -136,6 +136,20 @@ def _part(study: runner.Study, key: str, problem: DesignProblem, options: Optimi
                  [{"Omega": pk["Omega"], "value": pk["value"], "stable": pk["stable"],
                    "order": pk["order"], "sensitivities": pk["sensitivities"]} for pk in top],
                  f"{key}: the highest peak(s) at the optimum with d value / d (b, alpha)")
+    active = [c["constraint"] for c in cons if c["active"]]
+    at_bound = [f"{n} at its {b['active']} bound" for n, b in result.bounds().items()
+                if b["active"]]
+    flat = sorted({n for pk in top for n, d in pk["sensitivities"].items()
+                   if abs(d) <= 1e-9 * max(1.0, abs(pk["value"]))})
+    study.note(f"{key}: at the optimum the active constraint(s) are "
+               f"{', '.join(active) or 'none'}; {', '.join(at_bound) or 'no bound is active'}"
+               + (f"; the highest peak does not depend on {', '.join(flat)} there"
+                  + (" (the motion at the peak stays inside the first stage, so the "
+                     "clearance's width does not enter it: a wider b is as good)"
+                     if "b" in flat else "") if flat else ""))
+    study.report(f"{key}_constraint_sensitivities",
+                 {c["constraint"]: c.get("sensitivities") for c in cons},
+                 f"{key}: d (constraint value) / d (b, alpha) at the optimum")
     study.report(f"{key}_work", {"responses": result.responses_computed,
                                  "iterations": result.iterations, "rounds": result.rounds,
                                  "seconds": round(result.seconds, 2)},
@@ -145,6 +159,15 @@ def _part(study: runner.Study, key: str, problem: DesignProblem, options: Optimi
                  f"{key}: objective recomputed at the optimum by the brute-force route")
     study.report(f"{key}_recomputed_margins", again.margins,
                  f"{key}: constraint margins recomputed there (<= 0 met)")
+    if not study.quick:  # the discretisation: the same design at the paper's n_max = 12
+        paper = DesignProblem(problem.model, problem.variables, problem.objective, problem.band,
+                              problem.constraints, problem.load_cases, HBSettings(12, 256),
+                              problem.frf)
+        h12 = brute_force.evaluate(paper, result.mu).objective
+        study.report(f"{key}_objective_h12", h12,
+                     f"{key}: the optimum's objective at H = 12, N = 256")
+        study.report(f"{key}_objective_h12_relative_difference", result.objective / h12 - 1,
+                     f"{key}: H = {problem.settings.harmonics} against H = 12, relative")
     study.log(f"{key}: brute-force grid {n_grid} x {n_grid}")
     rows = brute_force.grid(problem, n_grid,
                             lambda k, r: study.log(f"{key}: brute force {k}/{n_grid ** 2}",
@@ -178,7 +201,7 @@ def _part(study: runner.Study, key: str, problem: DesignProblem, options: Optimi
         result, study.path(f"{key}_design_path.png"),
         [(r.mu, r.objective, r.margins) for r in rows],
         title=f"{key}: highest torque_p2p over the range ({n_grid} x {n_grid} brute force), "
-              "constraint boundaries, design path"))
+              "constraint boundaries, design path", labels=labels))
 
 
 def run(study: runner.Study) -> None:
@@ -192,17 +215,23 @@ def run(study: runner.Study) -> None:
     problem, req = case2_problem(settings, frf=frf)
     study.describe("Case 2", cases.case2().parameters(), inferred=True)
     study.report("case2_requirements", req, "Case 2 requirements")
-    _part(study, "case2", problem, options, n_grid, 1.0, "Omega")
+    _part(study, "case2", problem, options, n_grid, 1.0, "Omega",
+          [f"isolation at Omega {req['operating_Omega']}", "idle mean point in the first stage",
+           f"travel p2p <= {req['travel_p2p']}"])
     if not quick:
         rig, req = rig_problem(settings)
         study.describe("rig (sdof reduction of Table 1)", rig.model.parameters(), inferred=True,
                        why="the clutch damping is assumed (zeta 0.05 of the clutch mode; "
                            "Table 1 gives none) and the engine order is ours")
         study.report("rig_requirements", req, "rig requirements (N m, rad, rpm)")
-        _part(study, "rig", rig, options, n_grid, 1.0 / rpm_to_rad_s(1.0), "engine speed (rpm)")
+        _part(study, "rig", rig, options, n_grid, 1.0 / rpm_to_rad_s(1.0), "engine speed (rpm)",
+              [f"isolation at {req['operating_rpm']:.0f} rpm",
+               f"idle {req['idle_Tm_Nm']} N m in the first stage",
+               f"travel max |delta| <= {req['travel_rad']} rad"])
     study.note(f"harmonic balance with H = {H}, N = {settings.samples}: the optimum and the "
-               "brute-force grid use the same discretisation (the paper's n_max = 12 would "
-               "move the peaks by about 1e-3 relative)")
+               "brute-force grid use the same discretisation"
+               + ("" if quick else "; the optimum's objective at the paper's n_max = 12 is "
+                  "reported beside it (*_objective_h12)"))
     study.note("the transmitted torque here is the clutch spring's K f_s(delta); the damper's "
                "C delta' is not included in torque_p2p")
     if quick:
