@@ -16,6 +16,22 @@ for a model scalar mu (:class:`clearance_hbm.problem.ParameterLens`),
     d J*/d mu = dL/d mu = J_p dp - lambda' R_p dp / s        (the adjoint; envelope theorem)
     d (z*, lambda*)/d mu = - F_(z, lambda)^-1 F_mu            (the peak frequency's motion)
 
+Locating it. Newton on F needs the Hessian of L, a full (n+1) x (n+1) second derivative
+through the AFT residual (79 ms per evaluation at H = 12, N = 256, sdof). :func:`find_peaks`
+therefore solves the equivalent bordered system of n + 1 equations in z,
+
+    G(z; p) = [ R(z, p) / s ;  g = grad_z J . t ] = 0,    [dR/dz / s ; c'] t = [0; 1],
+
+t the tangent of the branch (c the branch's own direction there), whose Jacobian row is one
+reverse sweep: with mu the adjoint, [dR/dz / s ; c']' mu = grad_z J,
+
+    dg/dz = grad_z (grad_z J . t  -  mu_R' (dR/dz) t / s)     at fixed t, mu_R,
+
+(the fold's bilinear-form gradient, :mod:`clearance_hbm.bifurcation_systems`); at the
+solution mu_R = lambda and F = 0, so the peak, lambda and both sensitivities are those of F
+(dz*/dmu = -G_z^-1 G_mu). The optimiser's tracked peaks (:mod:`optimisation.tracks`) and the
+peak locus keep F, whose Jacobian they use whole.
+
 Order of a peak: on a period-1 branch the harmonic k of the measured signal with the largest
 amplitude at the peak: k = 1 a primary resonance, k >= 2 a super-harmonic resonance (near
 Omega_P / k); on a period-q branch (q >= 2) a sub-harmonic resonance.
@@ -30,9 +46,10 @@ from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import lu_factor, lu_solve
 
 from continuation.floquet import floquet
-from continuation.newton import newton
+from continuation.newton import NewtonIterate, newton
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
 from formulation.measures import Measure, parse_measure
@@ -116,6 +133,59 @@ class PeakSystem:
         """Newton on F = 0 (the package's one Newton loop)."""
         return newton(lambda x: self.evaluate(x), x0, tol, max_iter)
 
+    # -- the bordered system G of the module docstring ------------------------------------------
+    def _bordered(self, z: np.ndarray, c: np.ndarray, p: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """G, dG/dz, the tangent t and the adjoint mu at z for the border c."""
+        n = self.nvar
+        a, w = z[:n], float(z[n])
+        r, Ja, Jw = self.hb.RJ(a, w, p)
+        B = np.empty((n + 1, n + 1))
+        B[:n, :n] = Ja.full() / self.s
+        B[:n, n] = Jw.full().ravel() / self.s
+        B[n] = c
+        lu = lu_factor(B)
+        e = np.zeros(n + 1)
+        e[n] = 1.0
+        t = lu_solve(lu, e)
+        gz, _ = self._f["grad"](a, w, p)
+        gz = np.asarray(gz, float).ravel()
+        mu = lu_solve(lu, gz, trans=1)
+        row = np.asarray(self._f["row"](a, w, p, mu[:n] / self.s, t)[0], float).ravel()
+        G = np.append(np.asarray(r, float).ravel() / self.s, gz @ t)
+        return G, np.vstack([B[:n], row]), t, mu
+
+    def locate(self, a: np.ndarray, w: float, direction: np.ndarray,
+               tol: float = 1e-10, max_iter: int = 30
+               ) -> tuple[NewtonIterate, np.ndarray, np.ndarray]:
+        """Newton on G = 0 from the branch point (a, w), ``direction`` the branch's direction
+        there (unscaled dz). Returns the iterate, x = [a, w, lambda] of F (lambda = mu_R) and
+        the border c used."""
+        c = np.asarray(direction, float) / np.linalg.norm(direction)
+        it = newton(lambda z: self._bordered(z, c, self.p)[:2],
+                    np.append(np.asarray(a, float).ravel(), float(w)), tol, max_iter)
+        mu = self._bordered(it.x, c, self.p)[3] if it.converged else np.zeros(self.nvar + 1)
+        return it, np.concatenate([it.x, mu[:self.nvar]]), c
+
+    def bordered_sensitivities(self, x: np.ndarray, border: np.ndarray,
+                               directions: Sequence[np.ndarray]) -> list[tuple[float, float]]:
+        """(d J*/d mu, d w*/d mu) along each parameter direction dp at the peak x located with
+        ``border``."""
+        n = self.nvar
+        z, lam = x[: n + 1], x[n + 1:]
+        a, w = z[:n], float(z[n])
+        _, Gz, t, mu = self._bordered(z, border, self.p)
+        R_p = np.asarray(self.hb.RJp(a, w, self.p)[3], float) / self.s
+        g_p = np.asarray(self._f["row"](a, w, self.p, mu[:n] / self.s, t)[1], float).ravel()
+        _, J_p = self._f["grad"](a, w, self.p)
+        J_p = np.asarray(J_p, float).ravel()
+        lu = lu_factor(Gz)
+        out = []
+        for dp in directions:
+            dz = -lu_solve(lu, np.append(R_p @ dp, g_p @ dp))
+            out.append((float(J_p @ dp - lam @ (R_p @ dp)), float(dz[n])))
+        return out
+
 
 _FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
 
@@ -132,7 +202,18 @@ def _functions(model: Model, settings: HBSettings, measure: Measure) -> dict[str
         L = J - ca.dot(lam, R) / s
         F = ca.vertcat(R / s, ca.gradient(L, a), ca.gradient(L, w))
         x = ca.vertcat(a, w, lam)
+        # the bordered system's row: gradients in z and p of grad_z J . t - u' (dR/dz) t at
+        # fixed u, t, from the residual's own dR/da (the kink-corrected one of hb.RJ)
+        _, R_a, R_w = hb._expression(hb._equations, a, w, 1.0)
+        z = ca.vertcat(a, w)
+        u = ca.MX.sym("u", hb.nvar)
+        t = ca.MX.sym("t", hb.nvar + 1)
+        grad_z = ca.vertcat(ca.gradient(J, a), ca.gradient(J, w))
+        phi = ca.dot(grad_z, t) - ca.dot(u, ca.mtimes(R_a, t[:hb.nvar]) + R_w * t[hb.nvar])
         _FUNCTIONS[key] = {
+            "grad": ca.Function("peak_grad", [a, w, p], [grad_z, ca.gradient(J, p)]),
+            "row": ca.Function("peak_row", [a, w, p, u, t],
+                               [ca.gradient(phi, z), ca.gradient(phi, p)]),
             "FJ": ca.Function("peak_FJ", [a, w, lam, p, s], [F, ca.jacobian(F, x)]),
             "Fp": ca.Function("peak_Fp", [a, w, lam, p, s], [ca.jacobian(F, p),
                                                               ca.gradient(L, p)]),
@@ -171,7 +252,7 @@ def branch_peaks(b: Branch, measure: str = "p2p", reference_frequency: float = 1
     if len(b) < 3:
         return []
     m = parse_measure(measure, b.model, b.settings)
-    values = np.array([m.value(pt.coefficients.ravel(), pt.omega) for pt in b.points])
+    values = m.values(np.array([pt.coefficients.ravel() for pt in b.points]), b.omega)
     candidates = [i for i in range(1, len(values) - 1)
                   if values[i] > values[i - 1] and values[i] >= values[i + 1]]
     if not candidates:
@@ -185,9 +266,11 @@ def _locate(system: PeakSystem, b: Branch, i: int, values: np.ndarray,
             lenses: list[ParameterLens], w_r: float) -> Peak:
     pt = b.points[i]
     n = system.nvar
-    x0 = system.start(pt.coefficients.ravel(), pt.omega)
     t = time.perf_counter()
-    it = system.solve(x0)
+    ns = [b.points[j] for j in (i - 1, i + 1)]
+    direction = np.append(ns[1].coefficients.ravel() - ns[0].coefficients.ravel(),
+                          ns[1].omega - ns[0].omega)
+    it, x, border = system.locate(pt.coefficients.ravel(), pt.omega, direction)
     located, message = it.converged, "located" if it.converged else \
         f"not located (Newton: {it.message}); best branch point"
     if located:
@@ -207,9 +290,9 @@ def _locate(system: PeakSystem, b: Branch, i: int, values: np.ndarray,
     peak = Peak(b.index, b.q, w, w / w_r, float(value), None, "", 0,
                 a.reshape(b.model.ndof, -1).copy(), located, message, index=i)
     _order(peak, system, b, i, values)
-    _stability(peak, system)
+    _stability(peak, system, b, i)
     if located and lenses:
-        _sensitivities(peak, system, it.x, lenses, w_r)
+        _sensitivities(peak, system, x, border, lenses, w_r)
     peak.message += f" ({time.perf_counter() - t:.3g} s)"
     return peak
 
@@ -237,7 +320,19 @@ def _order(peak: Peak, system: PeakSystem, b: Branch, i: int, values: np.ndarray
     peak.order = SUB if peak.q > 1 else (PRIMARY if k == 1 else SUPER)
 
 
-def _stability(peak: Peak, system: PeakSystem) -> None:
+def _stability(peak: Peak, system: PeakSystem, b: Branch, i: int) -> None:
+    """Stable if the branch points either side agree and no special point of the branch lies
+    between them (every change of stability along a branch is located as one); then
+    ``max_abs_multiplier`` is the nearer neighbour's. Otherwise Hill's method at the peak
+    (0.2 s for a period-2 peak at H = 24, more than locating it)."""
+    ns = (b.points[i - 1], b.points[i + 1])
+    if ns[0].stable is not None and ns[0].stable == ns[1].stable and \
+            not any(i - 1 <= sp.index <= i for sp in b.special) and \
+            all(pt.multipliers is not None for pt in ns):
+        near = min(ns, key=lambda pt: abs(pt.omega - peak.omega))
+        peak.stable = bool(ns[0].stable)
+        peak.max_abs_multiplier = float(np.abs(near.multipliers).max())
+        return
     hb, st = system.hb, system.settings
     D0, D1, D2 = (m.full() for m in hb.hill(peak.coefficients.ravel(), peak.omega, system.p))
     eq = numeric_equations(system.model)
@@ -246,16 +341,12 @@ def _stability(peak: Peak, system: PeakSystem) -> None:
     peak.stable, peak.max_abs_multiplier = f.stable, f.max_abs
 
 
-def _sensitivities(peak: Peak, system: PeakSystem, x: np.ndarray,
+def _sensitivities(peak: Peak, system: PeakSystem, x: np.ndarray, border: np.ndarray,
                    lenses: list[ParameterLens], w_r: float) -> None:
-    n = system.nvar
-    _, Jx = system.evaluate(x)
-    Fp, Lp = system.parameter_derivative(x)
-    for lens in lenses:
-        dp = lens.direction(system.p.size)
-        dx = -np.linalg.solve(Jx, Fp @ dp)
-        peak.sensitivities[lens.name] = {"value": float(Lp @ dp), "omega": float(dx[n]),
-                                         "Omega": float(dx[n]) / w_r}
+    rates = system.bordered_sensitivities(x, border,
+                                          [lens.direction(system.p.size) for lens in lenses])
+    for lens, (value, omega) in zip(lenses, rates):
+        peak.sensitivities[lens.name] = {"value": value, "omega": omega, "Omega": omega / w_r}
 
 
 def _unique(peaks: list[Peak]) -> list[Peak]:

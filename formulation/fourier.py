@@ -104,3 +104,62 @@ def project(values: np.ndarray, harmonics: int) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     _, Gp = collocation(harmonics, values.shape[-1])
     return values @ Gp.T
+
+
+_ROOT_ITERATIONS = 60
+
+
+def series_at(c: np.ndarray, tau: np.ndarray, derivative: bool = False
+              ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """The series c (2H+1,) at the points tau, and its tau-derivative if asked (one table of
+    cos and sin for both); c (m, 2H+1) with m points tau: row i at tau[i]."""
+    tau = np.asarray(tau, dtype=float)
+    k = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float)
+    kt = np.multiply.outer(tau, k)
+    cos, sin = np.cos(kt), np.sin(kt)
+    if c.ndim == 2:
+        value = c[:, 0] + np.einsum("ij,ij->i", cos, c[:, 1::2]) \
+            + np.einsum("ij,ij->i", sin, c[:, 2::2])
+        if not derivative:
+            return value
+        return value, np.einsum("ij,ij->i", cos, k * c[:, 2::2]) \
+            - np.einsum("ij,ij->i", sin, k * c[:, 1::2])
+    value = c[0] + cos @ c[1::2] + sin @ c[2::2]
+    if not derivative:
+        return value
+    return value, cos @ (k * c[2::2]) - sin @ (k * c[1::2])
+
+
+def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                    glo: np.ndarray) -> np.ndarray:
+    """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each, glo the
+    sign of c - level at lo; one level per bracket): Newton on the series itself, falling back
+    to bisection whenever a step leaves the bracket, so it converges to machine precision from
+    any bracket, all brackets at once. c (2H+1,) for all brackets, or (m, 2H+1) one row per
+    bracket."""
+    neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
+    lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
+    x = 0.5 * (lo + hi)
+    tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
+    active = np.ones(x.size, dtype=bool)
+    for _ in range(_ROOT_ITERATIONS):
+        g, d = series_at(c if c.ndim == 1 else c[active], x[active], derivative=True)
+        g = g - level[active]
+        xa, la, ha = x[active], lo[active], hi[active]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = g / d
+        newton = xa - step
+        # the step is tested against the bracket before x narrows it, so that a converged
+        # Newton step (landing on x itself) is not mistaken for one leaving the bracket
+        inside = np.isfinite(newton) & ((newton - la) * (newton - ha) <= 0.0)
+        pos = g > 0.0
+        ha, la = np.where(pos, xa, ha), np.where(pos, la, xa)
+        converged = (g == 0.0) | (inside & (np.abs(step) <= tol)) | (np.abs(ha - la) <= tol)
+        new = np.where(inside, newton, 0.5 * (la + ha))
+        x[active] = np.where(g == 0.0, xa, new)
+        lo[active], hi[active] = la, ha
+        idx = np.flatnonzero(active)
+        active[idx[converged]] = False
+        if not active.any():
+            break
+    return x

@@ -80,45 +80,6 @@ _DESCRIPTION = {
 
 
 # -- exact extremes of a truncated Fourier series ----------------------------------------------
-def _derivatives(c: np.ndarray, tau: float) -> tuple[float, float, float]:
-    """x, x', x'' (tau-derivatives) of the series at one tau."""
-    k = np.arange(1, (c.size - 1) // 2 + 1)
-    cos, sin = np.cos(k * tau), np.sin(k * tau)
-    ck, sk = c[1::2], c[2::2]
-    return (float(c[0] + ck @ cos + sk @ sin), float(k @ (sk * cos - ck * sin)),
-            float(-(k * k) @ (ck * cos + sk * sin)))
-
-
-def _refine(c: np.ndarray, lo: float, hi: float) -> float:
-    """The stationary point of x in [lo, hi] where x' goes from > 0 to <= 0: Newton on x' = 0,
-    kept inside the shrinking bracket by bisection (so it cannot run off to a minimum or to
-    another peak), until the step is below 1e-14."""
-    x_lo, g_lo, _ = _derivatives(c, lo)
-    x_hi, g_hi, _ = _derivatives(c, hi)
-    # the samples' signs came from an FFT; where the pointwise value disagrees x' is zero to
-    # rounding at that end, which is then the stationary point
-    if g_lo <= 0.0:
-        return lo
-    if g_hi > 0.0:
-        return hi
-    t = lo if x_lo >= x_hi else hi
-    for _ in range(200):
-        _, g, g2 = _derivatives(c, t)
-        if g == 0.0:
-            return t
-        if g > 0.0:
-            lo = t
-        else:
-            hi = t
-        new = t - g / g2 if g2 < 0.0 else math.nan
-        if not lo < new < hi:
-            new = 0.5 * (lo + hi)
-        step, t = new - t, new
-        if abs(step) < 1e-14:
-            break
-    return t
-
-
 def series_maxima(c: np.ndarray) -> np.ndarray:
     """Local maxima of x(tau) = c0 + sum_k c_k cos k tau + s_k sin k tau (Eq. 7) that can be
     the global one: rows (value, tau), tau in [0, 2 pi), largest value first.
@@ -126,10 +87,10 @@ def series_maxima(c: np.ndarray) -> np.ndarray:
     The series is sampled at n = 8 (2H+1) points (spacing h); every interval whose samples of x'
     change sign from + to - and whose larger sample is within M h^2 / 8 of the best sample
     (M = sum k^2 |X_k| >= |x''|: the global maximum lies within h/2 of a sample, so it is in such
-    an interval) is refined by :func:`_refine`. The first row is the exact maximum of the
-    truncated series unless an interval holds three or more stationary points (extrema closer
-    than h; then one of its peaks is found). The maximiser is unique when the second row's value
-    is below the first's.
+    an interval) is refined by :func:`formulation.fourier.bracketed_roots` on x'. The first row
+    is the exact maximum of the truncated series unless an interval holds three or more
+    stationary points (extrema closer than h; then one of its peaks is found). The maximiser is
+    unique when the second row's value is below the first's.
     """
     c = np.asarray(c, dtype=float).ravel()
     if c.size % 2 != 1:
@@ -150,15 +111,55 @@ def series_maxima(c: np.ndarray) -> np.ndarray:
     nxt = np.roll(np.arange(n), -1)
     cand = np.flatnonzero((g > 0.0) & (g[nxt] <= 0.0) & (np.maximum(x, x[nxt]) >= level))
     rows = []
-    for i in cand:
-        t = _refine(c, i * h, (i + 1) * h)
-        rows.append((_derivatives(c, t)[0], t % (2.0 * np.pi)))
+    if cand.size:
+        # x' = 0 in every candidate interval at once (Newton kept in the bracket); where the
+        # pointwise x' at an end disagrees with the FFT's sign, x' is zero to rounding there
+        dc = fourier.derivative(H) @ c
+        lo, hi = cand * h, (cand + 1) * h
+        t = fourier.bracketed_roots(dc, np.zeros(cand.size), lo, hi,
+                                    fourier.series_at(dc, lo))
+        rows = list(zip(fourier.series_at(c, t), t % (2.0 * np.pi)))
     i_best = int(np.argmax(x))
-    best = (_derivatives(c, i_best * h)[0], i_best * h)
+    best = (float(fourier.series_at(c, np.array([i_best * h]))[0]), i_best * h)
     if not rows or max(r[0] for r in rows) < best[0]:
         # never below the best sample (a safeguard for the pathological case above)
         rows.append(best)
     return np.array(sorted(rows, key=lambda r: -r[0]))
+
+
+def series_max_rows(C: np.ndarray) -> np.ndarray:
+    """max_tau of each row's series, C (m, 2H+1): :func:`series_maxima`'s search (the same
+    candidates, refinement and safeguard) for all rows at once, for the values of a measure
+    along a whole branch."""
+    C = np.asarray(C, dtype=float)
+    m, size = C.shape
+    H = (size - 1) // 2
+    out = C[:, 0].copy()
+    amp = fourier.amplitudes(C)
+    live = np.all(np.isfinite(C), axis=1) & np.any(amp > 0.0, axis=1) if H else \
+        np.zeros(m, bool)
+    out[~np.all(np.isfinite(C), axis=1)] = math.nan
+    if not live.any():
+        return out
+    C, amp = C[live], amp[live]
+    n = 8 * (2 * H + 1)
+    h = 2.0 * np.pi / n
+    D = fourier.derivative(H)
+    dC = C @ D.T
+    x, g = fourier.sample(C, n), fourier.sample(dC, n)
+    k = np.arange(1, H + 1)
+    scale = np.abs(C[:, 0]) + amp.sum(axis=1)
+    level = x.max(axis=1) - (amp @ (k * k)) * h * h / 8.0 - 1e-14 * scale
+    xn, gn = np.roll(x, -1, axis=1), np.roll(g, -1, axis=1)
+    rows, cells = np.nonzero((g > 0.0) & (gn <= 0.0) & (np.maximum(x, xn) >= level[:, None]))
+    best = fourier.series_at(C, np.argmax(x, axis=1) * h)  # the safeguard: never below it
+    if rows.size:
+        lo, hi = cells * h, (cells + 1) * h
+        t = fourier.bracketed_roots(dC[rows], np.zeros(rows.size), lo, hi,
+                                    fourier.series_at(dC[rows], lo))
+        np.maximum.at(best, rows, fourier.series_at(C[rows], t))
+    out[live] = best
+    return out
 
 
 _MEMO: dict[bytes, tuple[float, float]] = {}
@@ -345,6 +346,20 @@ class _Core:
         else:
             s = ca.mtimes(A, ca.DM(sel.row))
         top = series_max_function(H)
+        hi, lo = ca.MX.sym("hi"), ca.MX.sym("lo")  # max s and max -s, given (see values)
+        J = self._value(model, named, measure, K, q, sel, s, top(s), top(-s))
+        J_given = self._value(model, named, measure, K, q, sel, s, hi, lo)
+        fname = "measure_" + re.sub(r"\W", "_", name)
+        self.a, self.w, self.p, self.J = a, w, p, J
+        self.parametric = ca.Function(fname, [a, w, p], [J], ["a", "w", "p"], ["J"])
+        self.series = ca.Function(fname + "_series", [a, w, p], [s], ["a", "w", "p"], ["x"])
+        self.given = ca.Function(fname + "_given", [a, w, p, hi, lo], [J_given],
+                                 ["a", "w", "p", "hi", "lo"], ["J"])
+
+    @staticmethod
+    def _value(model: Model, named: dict, measure: str, K: int, q: int, sel: _Selector,
+               s: ca.MX, hi: ca.MX, lo: ca.MX) -> ca.MX:
+        """J of the signal coefficients s, hi = max s(tau) and lo = max -s(tau)."""
         if measure == "mean":
             J = s[0]
         elif measure == "rms":
@@ -353,25 +368,22 @@ class _Core:
             m = K * q
             J = ca.sqrt(s[2 * m - 1] ** 2 + s[2 * m] ** 2)
         elif measure == "max":
-            J = top(s)
+            J = hi
         elif measure == "min":
-            J = -top(-s)
+            J = -lo
         elif measure == "p2p":
-            J = top(s) + top(-s)
+            J = hi + lo
         elif measure == "max_abs":
-            J = ca.fmax(top(s), top(-s))
+            J = ca.fmax(hi, lo)
         else:  # torque_p2p
             c = next(c for c in model.equations(named).couplings if c.name == sel.clearance)
             # K_e f_s is nondecreasing (slopes alpha >= 0 and 1, Eq. 1): its extremes over the
             # period are K_e f_s at the extremes of delta(t) (checked for a smoothed law by
             # _check_monotone), so the torque needs no series of its own
             law = c.clearance
-            J = c.stiffness * (law.force(top(s), c.alpha, c.b_plus, c.b_minus)
-                               - law.force(-top(-s), c.alpha, c.b_plus, c.b_minus))
-        fname = "measure_" + re.sub(r"\W", "_", name)
-        self.a, self.w, self.p, self.J = a, w, p, J
-        self.parametric = ca.Function(fname, [a, w, p], [J], ["a", "w", "p"], ["J"])
-        self.series = ca.Function(fname + "_series", [a, w, p], [s], ["a", "w", "p"], ["x"])
+            J = c.stiffness * (law.force(hi, c.alpha, c.b_plus, c.b_minus)
+                               - law.force(-lo, c.alpha, c.b_plus, c.b_minus))
+        return J
 
     @cached_property
     def derivatives(self) -> ca.Function:
@@ -454,6 +466,22 @@ class Measure:
     def value(self, a: np.ndarray, w: float) -> float:
         """J at coefficients a (flat or (ndof, 2H+1)) and excitation frequency w (rad/s)."""
         return float(self.function(self._a(a), float(w)))
+
+    def values(self, a: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """J at many points at once: rows of ``a`` (m, nvar), frequencies ``w`` (m,); the same
+        values as :meth:`value` (the extremes by :func:`series_max_rows`), at a fraction of
+        its cost for a whole branch."""
+        a = np.asarray(a, dtype=float).reshape(-1, self.nvar)
+        w = np.asarray(w, dtype=float).ravel()
+        m = a.shape[0]
+        if m == 0:
+            return np.empty(0)
+        p = np.repeat(np.asarray(self.parameter_values, float).reshape(-1, 1), m, axis=1)
+        S = np.asarray(self._core.series.map(m)(a.T, w.reshape(1, -1), p), float).T
+        hi, lo = series_max_rows(S), series_max_rows(-S)
+        J = self._core.given.map(m)(a.T, w.reshape(1, -1), p, hi.reshape(1, -1),
+                                    lo.reshape(1, -1))
+        return np.asarray(J, float).ravel()
 
     def signal(self, a: np.ndarray, w: float) -> np.ndarray:
         """Coefficients [c0, c1, s1, ..., cH, sH] (base frequency w/q) of the measured signal."""

@@ -86,7 +86,6 @@ from .errors import InputError, check_int, check_positive
 _EPS = np.finfo(float).eps
 _GRID_PER_HARMONIC = 16  # grid points per 2H + 1: 16 per shortest wavelength of the series
 _MAX_CELLS = 1 << 16  # safety cap on unresolved cells (a nearly constant g at the level)
-_NEWTON_ITERATIONS = 60
 _GAUSS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
 _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (default steps)
 _THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
@@ -145,52 +144,6 @@ class MonodromyResult:
 
 
 # -- roots of a trigonometric polynomial ----------------------------------------------------------
-def _series(c: np.ndarray, tau: np.ndarray, derivative: bool = False
-            ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """The series c (2H+1,) at tau, and its tau-derivative if asked (one table of cos, sin)."""
-    tau = np.asarray(tau, dtype=float)
-    k = np.arange(1, (c.size - 1) // 2 + 1, dtype=float)
-    kt = np.multiply.outer(tau, k)
-    cos, sin = np.cos(kt), np.sin(kt)
-    value = c[0] + cos @ c[1::2] + sin @ c[2::2]
-    if not derivative:
-        return value
-    return value, cos @ (k * c[2::2]) - sin @ (k * c[1::2])
-
-
-def _refine(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-            glo: np.ndarray) -> np.ndarray:
-    """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each; one level
-    per bracket): Newton on the series itself, falling back to bisection whenever a step
-    leaves the bracket, so it converges to machine precision from any bracket, all at once."""
-    neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
-    lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
-    x = 0.5 * (lo + hi)
-    tol = 4.0 * _EPS * (2.0 * np.pi)
-    active = np.ones(x.size, dtype=bool)
-    for _ in range(_NEWTON_ITERATIONS):
-        g, d = _series(c, x[active], derivative=True)
-        g = g - level[active]
-        xa, la, ha = x[active], lo[active], hi[active]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = g / d
-        newton = xa - step
-        # the step is tested against the bracket before x narrows it, so that a converged
-        # Newton step (landing on x itself) is not mistaken for one leaving the bracket
-        inside = np.isfinite(newton) & ((newton - la) * (newton - ha) <= 0.0)
-        pos = g > 0.0
-        ha, la = np.where(pos, xa, ha), np.where(pos, la, xa)
-        converged = (g == 0.0) | (inside & (np.abs(step) <= tol)) | (np.abs(ha - la) <= tol)
-        new = np.where(inside, newton, 0.5 * (la + ha))
-        x[active] = np.where(g == 0.0, xa, new)
-        lo[active], hi[active] = la, ha
-        idx = np.flatnonzero(active)
-        active[idx[converged]] = False
-        if not active.any():
-            break
-    return x
-
-
 def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """(roots, grazing) of c(tau) = level for each of ``levels``: all levels in one pass of
     the certified classification (module docstring) and one vectorised Newton."""
@@ -237,13 +190,14 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         a, ga, gb, da, db, which = (v[rest] for v in (a, ga, gb, da, db, which))
         h *= 0.5
         mid = a + h
-        gm, dm = _series(c, mid, derivative=True)
+        gm, dm = fourier.series_at(c, mid, derivative=True)
         gm = gm - levels[which]
         a, which = np.concatenate([a, mid]), np.concatenate([which, which])
         ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
     lo, hi, glo, owner = (np.concatenate(v) for v in zip(*found))
-    roots = np.mod(_refine(c, levels[owner], lo, hi, glo), 2.0 * np.pi) if lo.size else lo
+    roots = np.mod(fourier.bracketed_roots(c, levels[owner], lo, hi, glo), 2.0 * np.pi) \
+        if lo.size else lo
     gz, gz_owner = (np.concatenate(v) for v in zip(*grazing))
     return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i])) for i in range(L)]
 
@@ -297,7 +251,7 @@ class _Linearisation:
         n = self.n
         A = np.broadcast_to(self.base, (tau.size, 2 * n, 2 * n)).copy()
         for cp, u, term in zip(self.couplings, self.u, self.terms):
-            slope = cp.clearance.slope(_series(u, tau))
+            slope = cp.clearance.slope(fourier.series_at(u, tau))
             A[:, n:, :n] += slope[:, None, None] * term
         return A
 

@@ -123,6 +123,36 @@ def test_extremes_are_exact_against_dense_sampling(c):
     assert abs(direct(c, np.array([tau]), 1)[0]) <= 1e-12 * max(scale, 1.0) * H
 
 
+@settings(max_examples=30, deadline=None)
+@given(rows=st.integers(1, 4).flatmap(lambda H: st.lists(
+    st.lists(st.floats(-1.0, 1.0), min_size=2 * H + 1, max_size=2 * H + 1),
+    min_size=1, max_size=6)).map(np.array))
+def test_many_rows_at_once_against_dense_sampling_and_one_at_a_time(rows):
+    """series_max_rows (a whole branch's extremes in one pass) against the dense independent
+    sampling, and equal to series_max row by row; a row of NaN stays NaN."""
+    from formulation.measures import series_max_rows
+    rows = np.vstack([rows, np.full(rows.shape[1], np.nan), np.eye(1, rows.shape[1])])
+    out = series_max_rows(rows)
+    for c, v in zip(rows[:-2], out[:-2]):
+        scale = abs(c[0]) + np.sum(fourier.amplitudes(c))
+        rnd = 1e-14 * max(scale, 1.0)
+        x = dense(c)
+        assert x.max() - rnd <= v <= x.max() + 1e-9
+        assert abs(v - series_max(c)[0]) <= 4 * rnd
+    assert math.isnan(out[-2]) and out[-1] == 1.0
+
+
+def test_values_along_a_branch_equal_value_at_each_point():
+    model, hb = sdof(6)
+    rng = np.random.default_rng(3)
+    a = rng.normal(scale=0.3, size=(7, fourier.size(6)))
+    w = rng.uniform(0.3, 1.5, 7)
+    for name in DISPLACEMENT:
+        m = parse_measure(name, model, hb)
+        np.testing.assert_allclose(m.values(a, w), [m.value(x, v) for x, v in zip(a, w)],
+                                   rtol=0, atol=1e-13)
+
+
 @settings(max_examples=25, deadline=None)
 @given(c=coefficients(2, 6), q=st.integers(1, 2))
 def test_rms_mean_and_harmonics_against_quadrature(c, q):
