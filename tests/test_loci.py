@@ -130,3 +130,33 @@ def test_peak_locus_equals_peaks_of_independent_responses():
         value = parse_measure("p2p", model, HBSettings()).value(on[0].coefficients.ravel(),
                                                                  on[0].omega)
         assert abs(value - p.value) < 1e-6 * p.value
+
+
+def test_neimark_sacker_locus_end_to_end_on_a_chain(tmp_path, capsys):
+    """`clearance-hbm locus neimark-sacker` on the clutch-and-gear chain in the clutch
+    damper's c (0.058-0.07, Omega 0.80-0.84): exit 0, both loci written; at c = 0.065 each
+    locus (solved there on its defining system) is at a Neimark-Sacker point that an
+    independent frequency response at c = 0.065 locates, to 1e-6 in Omega."""
+    import csv
+
+    from formulation.model_io import load_model
+
+    chain = "clearance_hbm/examples/clutch_and_gear.toml"
+    out = tmp_path / "ns"
+    code = main(["locus", "neimark-sacker", chain, "--vary", "clutch_damping.c", "--from",
+                 "0.058", "--to", "0.07", "--omega-start", "0.80", "--omega-end", "0.84",
+                 "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    with open(out / "loci.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["locus"] for r in rows} == {"0", "1"}
+    model = load_model(chain)
+    wr = model.reference_frequency()
+    res = locus(model, "neimark-sacker", "clutch_damping.c", 0.058, 0.07, 0.80 * wr, 0.84 * wr)
+    other = frequency_response(model.with_parameters(**{"clutch_damping.c": 0.065}),
+                               0.80 * wr, 0.84 * wr, options=FRFOptions(branch_switching=False))
+    located = np.array([sp.omega for sp in other.special_points if sp.kind == "neimark_sacker"])
+    assert located.size == 2
+    for lc in res.loci:
+        (on,) = lc.at(0.065)
+        assert np.abs(located - on.omega).min() < 1e-6 * wr, (on.omega, located)
