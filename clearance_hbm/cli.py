@@ -268,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--out", default=None, metavar="DIR",
                        help="output folder (default studies_out/NAME; with 'all', DIR/NAME)")
     study.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    study.add_argument("--check", action="store_true",
+                       help="re-run the study's recorded result from scratch (table3)")
     return parser
 
 
@@ -804,7 +806,7 @@ def run_study_command(args: argparse.Namespace) -> int:
             out = None
         else:
             out = Path(args.out) / module.NAME if args.name == "all" else Path(args.out)
-        run_module(module, args.quick, out, args.quiet)
+        run_module(module, args.quick, out, args.quiet, args.check)
     if args.name == "all" and not args.quiet:
         print(f"all {len(modules)} studies written under {args.out or DEFAULT_ROOT}/")
     return 0

@@ -25,6 +25,7 @@ STUDIES: dict[str, str] = {
     "nlvib": "nlvib_examples",
     "clutch-design": "clutch_design",
     "subharmonic-map": "subharmonic_map",
+    "table3": "table3_identification",
 }
 
 

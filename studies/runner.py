@@ -32,11 +32,14 @@ DEFAULT_ROOT = Path("studies_out")
 @dataclass(frozen=True)
 class StudyOptions:
     """quick : the reduced version (fewer frequencies and harmonics) that the test suite runs.
-    out : output folder (default ``studies_out/NAME``). quiet : no progress on stderr."""
+    out : output folder (default ``studies_out/NAME``). quiet : no progress on stderr.
+    check : re-run a study's recorded result from scratch instead of searching for it (the
+    studies that have such a mode say so; the others ignore it)."""
 
     quick: bool = False
     out: Path | None = None
     quiet: bool = False
+    check: bool = False
 
 
 class Study:
@@ -197,6 +200,8 @@ def parser(name: str, title: str) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default {DEFAULT_ROOT}/{name})")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--check", action="store_true",
+                   help="re-run the study's recorded result from scratch (where it has one)")
     return p
 
 
@@ -212,10 +217,11 @@ def run_study(run: Callable[[Study], None], name: str, title: str,
 
 
 def run_module(module, quick: bool = False, out: Path | None = None,
-               quiet: bool = True) -> dict[str, Any]:
+               quiet: bool = True, check: bool = False) -> dict[str, Any]:
     """Run the study of a studies module (its ``run``, ``NAME`` and ``TITLE``): the call the
     command line and the tests share."""
-    return run_study(module.run, module.NAME, module.TITLE, StudyOptions(quick, out, quiet))
+    return run_study(module.run, module.NAME, module.TITLE,
+                     StudyOptions(quick, out, quiet, check))
 
 
 def main(run: Callable[[Study], None], name: str, title: str,
@@ -226,7 +232,7 @@ def main(run: Callable[[Study], None], name: str, title: str,
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        run_study(run, name, title, StudyOptions(args.quick, args.out, args.quiet))
+        run_study(run, name, title, StudyOptions(args.quick, args.out, args.quiet, args.check))
     except InputError as exc:
         print(f"study {name}: error: {exc}", file=sys.stderr)
         return 2
