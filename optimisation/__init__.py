@@ -45,10 +45,12 @@ problems of :mod:`~optimisation.examples`, CPU seconds on a shared two-core mach
   little; with the grid's responses computed with stability and branch switching (an
   earlier run of the benchmark) the whole optimisation took 13.2 s and 16.9 s instead of 8.2
   s and 7.0 s, for nothing the ranking of start designs needed.
-- Against the 21 x 21 brute-force grid (:mod:`~optimisation.brute_force`: 380 s and 880 s):
-  46x and 125x faster, 35x and 60x against its responses with the objective at their points
-  only, 26x and 44x against its frequency responses alone; both optima better than the
-  grid's best feasible design (0.107185 against 0.111743; 1.068946 against 1.069209).
+- Against the 21 x 21 brute-force grid (:mod:`~optimisation.brute_force`), in CPU time: 46x
+  and 125x faster (410 s and 977 s of grid in a second run, on a machine shared with two
+  other jobs: 44x and 109x), 35x and 60x (34x and 52x) against its responses with the
+  objective at their points only, 26x and 44x (26x and 40x) against its frequency responses
+  alone; both optima better than the grid's best feasible design (0.107185 against
+  0.111743; 1.068946 against 1.069209), in both runs.
 """
 
 from .optimise import OptimiseOptions, optimise
