@@ -138,6 +138,9 @@ def _curve_options(p: argparse.ArgumentParser) -> None:
                    help="Floquet multipliers by Hill's method (default), by the monodromy of "
                         "the HBM orbit (exact for the piecewise-linear law), or both (the "
                         "monodromy decides; disagreements are reported)")
+    p.add_argument("--hill-everywhere", action="store_true",
+                   help="with --stability hill: Hill's full eigenproblem at every point (by "
+                        "default a cheaper method stands in where it can vouch for the verdict)")
     p.add_argument("--max-period", type=_integer, default=4,
                    help="largest period (in excitation periods) reached by switching")
     p.add_argument("--max-step", type=_finite, default=None,
@@ -495,6 +498,7 @@ def _frf_options(args: argparse.Namespace):
     cont = ContinuationOptions(**kw)
     return FRFOptions(continuation=cont, stability=not args.no_stability,
                       stability_method=args.stability_method,
+                      stability_screen=not args.hill_everywhere,
                       branch_switching=not args.no_branch_switching, max_period=args.max_period)
 
 

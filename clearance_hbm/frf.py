@@ -3,7 +3,8 @@ located bifurcations and automatic switching onto period-doubled branches (Secti
 
 model -> residual Functions (formulation.residual) -> path following (continuation.
 pseudo_arclength) with Floquet multipliers at every point (formulation.residual.hill and
-continuation.floquet) -> branch results (clearance_hbm.branch).
+continuation.floquet; Hill's full eigenproblem only where a cheaper method cannot vouch for its
+verdict, continuation.screen) -> branch results (clearance_hbm.branch).
 
 Special points are found from sign changes between successive points of three test functions and
 then located by regula falsi along the branch (every trial corrected onto it):
@@ -40,16 +41,18 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from continuation.floquet import FloquetResult, floquet
+from continuation.hill_tracking import track
 from continuation.problem import (STOPPED, SUCCESS, ContinuationOptions, ContinuationPoint,
                                   ContinuationProblem, ContinuationResult, Event, LocatedEvent,
                                   Stop)
 from continuation.pseudo_arclength import PseudoArclength, branch_from, fold_event
+from continuation.screen import Screen, ScreenOptions
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
 from formulation.monodromy import orbit_monodromy
-from formulation.residual import HBSettings
+from formulation.residual import HBSettings, buffered
 from formulation.resources import check_memory
 
 from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
@@ -65,6 +68,16 @@ JACOBIAN_LIMIT = 2500
 
 #: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
 HILL_LIMIT = 3000
+
+#: smallest Hill companion (2 ndof (2H+1)) of a many-DOF model screened by the orbit
+#: monodromy: below it Hill's eigenproblem costs no more than the monodromy (measured at one
+#: BLAS thread: order 50 1.0 ms against 1.1 ms, order 98 5 ms against 1.4 ms, order 450 (the
+#: 10-inertia chain at H 12) 150 ms against 1.1 ms). One DOF is screened by following Hill's
+#: exponents at any size (2 exponents, one complex solve of order 2H + 2 per iteration).
+SCREEN_FROM = 80
+
+#: largest Liouville mismatch |log|prod mu| + tr(M^-1 C) T| of multipliers to be trusted
+LIOUVILLE_TOL = 0.01
 
 #: a located period doubling / Neimark-Sacker point must have its critical multiplier(s) this
 #: close to -1 / the unit circle
@@ -85,6 +98,17 @@ class FRFOptions:
     max_period : largest response period (in excitation periods) reached by switching.
     max_branches : stop starting branches after this many.
     switch_step : first step along the critical eigenvector (scaled arc length).
+    stability_screen : with ``hill``, Hill's full eigenproblem only where a cheaper method
+        cannot vouch for its verdict (:mod:`continuation.screen`: near |mu| = 1, where the two
+        last disagreed, every ``drift`` in max |mu|, at every sign change of a multiplier test
+        and at every trial point locating it). The cheaper method is, for one DOF, Hill's own
+        exponents followed from the previous point (:mod:`continuation.hill_tracking`: the
+        same eigenvalues to rounding, about a quarter of the full eigenproblem's time at H 12),
+        and for several DOF the orbit monodromy (where the orbit's contacts change it is
+        checked too), on branches whose Hill companion has at least ``SCREEN_FROM`` rows
+        (below, the full Hill costs no more). Verdicts and special points are Hill's; the
+        multipliers stored at a screened point are the cheaper method's. False: Hill's full
+        eigenproblem at every point. (The screen's thresholds are ScreenOptions' defaults.)
     blas_threads : BLAS threads while the curve is computed (None: leave as is). The matrices
         here are small (a few hundred rows), where thread start-up costs more than it gains:
         one thread was 3.4 times faster than two on the 10-inertia chain on a 2-core machine.
@@ -98,6 +122,7 @@ class FRFOptions:
     max_period: int = 4
     max_branches: int = 12
     switch_step: float = 0.02
+    stability_screen: bool = True
     blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
@@ -108,7 +133,7 @@ class FRFOptions:
         if self.stability_method not in STABILITY_METHODS:
             raise InputError(f"stability_method must be one of {', '.join(STABILITY_METHODS)} "
                              f"(got {self.stability_method!r})")
-        for name in ("stability", "branch_switching"):
+        for name in ("stability", "branch_switching", "stability_screen"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InputError(f"{name} must be True or False (got {getattr(self, name)!r})")
         check_int("max_period", self.max_period, 1)
@@ -157,25 +182,19 @@ class _Tracer:
         self.omega = problem.omega
         p, s, nvar = self.p, self.s, hb.nvar
         if self.lens is None:
-            RJ = hb.RJ
+            RJ = buffered(hb.RJ_dense)
 
             def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                r, Ja, Jw = RJ(y[:nvar], y[nvar], p)
-                J = np.empty((nvar, nvar + 1))
-                J[:, :nvar] = Ja.full()
-                J[:, nvar:] = Jw.full()
-                return r.full().ravel() / s, J / s
+                out = RJ(y[:nvar], y[nvar], p) / s  # a copy: the buffer is reused
+                return out[:, 0], out[:, 1:]
             name = "omega [rad/s]"  # messages say the unit: summaries show Omega beside them
         else:
-            RJd, lens, w = hb.RJ_direction, self.lens, float(problem.omega)
+            RJd, lens, w = buffered(hb.RJ_direction_dense), self.lens, float(problem.omega)
             dp = lens.direction(p.size)
 
             def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                r, Ja, Jmu = RJd(y[:nvar], w, lens.parameters(p, y[nvar]), dp)
-                J = np.empty((nvar, nvar + 1))
-                J[:, :nvar] = Ja.full()
-                J[:, nvar:] = Jmu.full()
-                return r.full().ravel() / s, J / s
+                out = RJd(y[:nvar], w, lens.parameters(p, y[nvar]), dp) / s  # a copy
+                return out[:, 0], out[:, 1:]
             name = lens.name
 
         scale = np.append(np.repeat(xscale, settings.size), value_scale)
@@ -184,6 +203,7 @@ class _Tracer:
         self.engine = PseudoArclength(self.problem, options.continuation)
         self.hill_evaluations = 0
         self.orbit_evaluations = 0
+        self.tracked_evaluations = 0
         self.disagreements: list[float] = []
         self._hill_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -223,7 +243,7 @@ class _Tracer:
                                           float(y[-1]))
         return orbit
 
-    def orbit_floquet(self, y: np.ndarray) -> FloquetResult:
+    def orbit_floquet(self, y: np.ndarray) -> OrbitFloquet:
         """Multipliers of the monodromy of the HBM orbit at y (formulation.monodromy)."""
         w, _, mu = self.at(y)
         model = self.model if mu is None else self.lens.model_at(self.model, mu)
@@ -231,11 +251,32 @@ class _Tracer:
         m = orbit_monodromy(model, w, coeffs, self.settings.subharmonic)
         self.orbit_evaluations += 1
         k = m.multipliers.size
-        return FloquetResult(m.exponents, m.multipliers, np.zeros((0, k), complex),
-                             np.zeros(k), m.liouville_error)
+        return OrbitFloquet(m.exponents, m.multipliers, np.zeros((0, k), complex),
+                            np.zeros(k), m.liouville_error, method="monodromy",
+                            crossings=m.crossings.size)
 
-    def hill_floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
-        """Multipliers at y by Hill's method; ``jacobian`` = dR/dy / s there, if known."""
+    def monitors(self) -> tuple[Callable | None, Callable | None]:
+        """(monitor, exact) of one branch for the engine: None, None without stability; the
+        screen (a new one per branch) and its exact method for screened Hill."""
+        o = self.options
+        if not o.stability:
+            return None, None
+        if o.stability_method == "hill" and o.stability_screen and self.ndof == 1:
+            screen = self._tracking_screen()
+            return screen, screen.exact
+        if o.stability_method == "hill" and o.stability_screen and \
+                2 * self.hb.nvar >= SCREEN_FROM:
+            screen = Screen(lambda cp: self.orbit_floquet(cp.y),
+                            lambda cp: self.hill_floquet(cp.y, cp.jacobian),
+                            lambda data: data.method == "hill", ScreenOptions(),
+                            lambda data: data.crossings,
+                            lambda data: not data.liouville_error > LIOUVILLE_TOL)
+            return screen, screen.exact
+        return (lambda cp: self.floquet(cp.y, cp.jacobian)), None
+
+    def hill_matrices(self, y: np.ndarray, jacobian: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """(Delta0, Delta1, Delta2, nu, tr(M^-1 C)) at y; ``jacobian`` = dR/dy / s, if known."""
         nvar = self.hb.nvar
         w, p, _ = self.at(y)
         if jacobian is None:
@@ -243,11 +284,39 @@ class _Tracer:
         else:
             D0 = jacobian[:, :nvar] * self.s
             D1, D2 = self._hill_linear(w, p)
-        self.hill_evaluations += 1
         nu = w / self.settings.subharmonic
         trace = self.damping_trace if self.lens is None else \
             float(np.trace(np.linalg.solve(D2, D1))) / self.settings.size  # tr(M^-1 C)
+        return D0, D1, D2, nu, trace
+
+    def hill_floquet(self, y: np.ndarray, jacobian: np.ndarray | None = None) -> FloquetResult:
+        """Multipliers at y by Hill's method; ``jacobian`` = dR/dy / s there, if known."""
+        D0, D1, D2, nu, trace = self.hill_matrices(y, jacobian)
+        self.hill_evaluations += 1
         return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, trace)
+
+    def _tracking_screen(self) -> Screen:
+        """Hill's exponents followed from point to point (continuation.hill_tracking), the
+        full eigenproblem where following cannot stand in for it or the screen asks for it."""
+        last: list[FloquetResult] = []
+
+        def exact(cp: ContinuationPoint) -> FloquetResult:
+            fl = self.hill_floquet(cp.y, cp.jacobian)
+            last[:] = [fl]
+            return fl
+
+        def cheap(cp: ContinuationPoint) -> FloquetResult | None:
+            if not last:
+                return None
+            D0, D1, D2, nu, trace = self.hill_matrices(cp.y, cp.jacobian)
+            fl = track(D0, D1, D2, self.ndof, self.settings.harmonics, nu, last[0], trace)
+            self.tracked_evaluations += 1
+            if fl is not None:
+                last[:] = [fl]
+            return fl
+
+        return Screen(cheap, exact, lambda data: data.method == "hill", ScreenOptions(),
+                      reliable=lambda data: not data.liouville_error > LIOUVILLE_TOL)
 
     def point(self, cp: ContinuationPoint) -> BranchPoint:
         fl = cp.data
@@ -255,6 +324,13 @@ class _Tracer:
         coeffs = cp.y[:-1].reshape(self.ndof, self.settings.size).copy()
         return BranchPoint(w, coeffs, None if fl is None else fl.multipliers,
                            None if fl is None else fl.stable, cp.corrections, cp.residual, mu)
+
+
+@dataclass(frozen=True)
+class OrbitFloquet(FloquetResult):
+    """Multipliers from the orbit monodromy, with its number of transition crossings."""
+
+    crossings: int = 0
 
 
 def _pd_test(f: FloquetResult) -> float:
@@ -459,8 +535,11 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
             response.message += "; max_branches reached, not every doubling switched"
             break
         child = _switch(parent, sp, tracers[parent.settings], tracer, options)
-        if child is None:
-            sp.detail += "; switching onto the period-doubled branch failed"
+        if isinstance(child, str):
+            sp.detail += f"; switching onto the period-doubled branch failed: {child}"
+            response.message += (f"; the period-doubled branch at Omega "
+                                 f"{sp.omega / response.reference_frequency:.6g} was not "
+                                 "switched onto (see its special point)")
             continue
         branch, y1, t1 = child
         branch.index = len(response.branches)
@@ -530,7 +609,7 @@ class _Run:
         response.branches.append(branch)
         hill0 = tr.hill_evaluations
         w_r = response.reference_frequency
-        monitor = (lambda cp: tr.floquet(cp.y, cp.jacobian)) if options.stability else None
+        monitor, exact = tr.monitors()
         events = [fold_event(tr.problem, FOLD)]
         if options.stability:
             events.append(Event(PERIOD_DOUBLING, lambda cp: _pd_test(cp.data),
@@ -578,7 +657,8 @@ class _Run:
                                        _shown(pt, response)))
 
         res = tr.engine.run(y0, direction=direction or 1.0, tangent=direction_vec,
-                            monitor=monitor, events=events, stop=stop, callback=callback)
+                            monitor=monitor, events=events, stop=stop, callback=callback,
+                            exact=exact)
         branch.points = [tr.point(cp) for cp in res.points]
         self.total = before + len(branch.points)
         for ev in res.events:
@@ -598,7 +678,8 @@ class _Run:
             # misses it by more than 1 % is not to be trusted, and the branch says where
             bad = [tr.point(cp).omega / w_r if tr.lens is None else float(cp.y[-1])
                    for cp in res.points if cp.data is not None and
-                   np.isfinite(cp.data.liouville_error) and cp.data.liouville_error > 0.01]
+                   np.isfinite(cp.data.liouville_error) and
+                   cp.data.liouville_error > LIOUVILLE_TOL]
             branch.liouville_failures = len(bad)
             if bad:
                 branch.message += (f"; stability unreliable at {len(bad)} point(s) where the "
@@ -671,8 +752,9 @@ def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoi
 
 
 def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFOptions
-            ) -> tuple[Branch, np.ndarray, np.ndarray] | None:
-    """Start of the period-doubled branch at the period doubling ``sp`` of ``parent``."""
+            ) -> tuple[Branch, np.ndarray, np.ndarray] | str:
+    """Start of the period-doubled branch at the period doubling ``sp`` of ``parent``, or why
+    there is none."""
     st = parent.settings
     child_settings = replace(st, harmonics=2 * st.harmonics, samples=2 * st.samples,
                              subharmonic=2 * st.subharmonic)
@@ -688,7 +770,32 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
         if start is not None:
             break
     if start is None:
-        return None
+        return _why_no_doubled_branch(child, parent, sp)
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,
                     origin=parent.special.index(sp), vary=parent.vary)
     return branch, start[0], start[1]
+
+
+def _why_no_doubled_branch(child: _Tracer, parent: Branch, sp: SpecialPoint) -> str:
+    """The doubled system's Jacobian at an embedded period-q point splits into its even-
+    harmonic block (the parent's) and its odd-harmonic block; a period-2q branch bifurcates
+    where the odd block's determinant changes sign between the branch points either side of
+    the doubling. Where it keeps its sign, Hill's multiplier -1 is a near miss of the
+    truncated spectrum (NLvib's example 03 at H 21: a pair of exponents 1.7e-3 off the line
+    Im = nu/2, read as a real crossing; at H 32 the sign changes and the branch exists)."""
+    S, ndof = child.settings.size, child.ndof
+    k = np.arange(1, child.settings.harmonics + 1)
+    odd = np.zeros(S, bool)
+    odd[2 * k[k % 2 == 1] - 1] = odd[2 * k[k % 2 == 1]] = True
+    idx = np.flatnonzero(np.tile(odd, ndof))
+    signs = []
+    for pt in parent.points[sp.index: sp.index + 2]:
+        value = pt.omega if pt.parameter is None else pt.parameter
+        _, J = child.problem.evaluate(np.append(embed(pt.coefficients).ravel(), value))
+        signs.append(np.linalg.slogdet(J[np.ix_(idx, idx)])[0])
+    if len(signs) == 2 and signs[0] == signs[1]:
+        return ("the doubled system's odd-harmonic Jacobian keeps its determinant's sign "
+                f"across it, so no period-{2 * parent.q} branch bifurcates here at "
+                f"H = {parent.settings.harmonics}: Hill's multiplier -1 is a near miss of the "
+                "truncated spectrum; more harmonics resolve it")
+    return "the corrector failed from every first step along the critical direction"

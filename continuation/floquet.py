@@ -47,6 +47,8 @@ class FloquetResult:
     vectors: np.ndarray
     centring: np.ndarray  # |m_bar| of the selected eigenvectors
     liouville_error: float  # |log|prod mu| - log(expected)|, the selection's check
+    method: str = "hill"  # which method computed them (another one may fill the same fields)
+    eigenvalues: np.ndarray | None = None  # Hill's eigenvalues of ``vectors`` (before the strip)
 
     @property
     def max_abs(self) -> float:
@@ -115,7 +117,9 @@ def floquet(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics
     sort = np.argsort(-np.abs(mult), kind="stable")
     vectors = np.column_stack([V[:, i] if i >= 0 else V[:, -1 - i].conj() for i in idx])
     scores = np.array([score[i if i >= 0 else -1 - i] for i in idx])
-    return FloquetResult(exps[sort], mult[sort], vectors[:, sort], scores[sort], error)
+    raw = np.array([lam[i] if i >= 0 else np.conj(lam[-1 - i]) for i in idx], complex)
+    return FloquetResult(exps[sort], mult[sort], vectors[:, sort], scores[sort], error,
+                         eigenvalues=raw[sort])
 
 
 def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: float

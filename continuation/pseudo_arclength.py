@@ -261,12 +261,16 @@ class PseudoArclength:
     def run(self, y0: np.ndarray, *, direction: float = 1.0, tangent: np.ndarray | None = None,
             step: float | None = None, monitor: Monitor | None = None,
             events: Sequence[Event] = (), stop: Callable[[ContinuationResult], Stop | None]
-            | None = None, callback: Callable[[ContinuationResult], None] | None = None
-            ) -> ContinuationResult:
+            | None = None, callback: Callable[[ContinuationResult], None] | None = None,
+            exact: Monitor | None = None) -> ContinuationResult:
         """Follow one branch (as :meth:`follow`) and return it as a result.
 
         monitor : computed at every recorded point and at every trial point of an event that
             uses it, stored as ``point.data`` (e.g. Floquet multipliers).
+        exact : where ``monitor`` is a screen (:mod:`continuation.screen`), the monitor that
+            decides events: at a sign change of a test that uses the data, both points get
+            ``exact``'s data (it returns a point's data if that is exact already) and the tests
+            are read again; the change is located with ``exact`` at every trial point.
         events : test functions; each sign change between consecutive points is located and
             confirmed (:class:`Event`), in the order given.
         stop : called with the result after each point and its events; a :class:`Stop` ends
@@ -284,10 +288,18 @@ class PseudoArclength:
             if len(points) > 2:
                 points[-3].jacobian = None  # only the last two are needed (memory on chains)
             values = [float(ev.test(cp)) for ev in events]
+            if previous is not None and exact is not None and \
+                    any(ev.uses_data and g_a * g_b < 0
+                        for ev, g_a, g_b in zip(events, previous, values)):
+                for pt in points[-2:]:
+                    pt.data = exact(pt)
+                previous = [float(ev.test(points[-2])) for ev in events]
+                values = [float(ev.test(cp)) for ev in events]
             if previous is not None:
                 for ev, g_a, g_b in zip(events, previous, values):
                     if g_a * g_b < 0:
-                        self._event(result, ev, points[-2], cp, g_a, g_b, monitor)
+                        self._event(result, ev, points[-2], cp, g_a, g_b,
+                                    monitor if exact is None else exact)
             previous = values
             halt = stop(result) if stop is not None else None
             if halt is not None:

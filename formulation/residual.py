@@ -24,7 +24,7 @@ import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -135,6 +135,14 @@ class HarmonicBalance:
                            ["a", "w", "p"], ["R", "dR_da", "dR_dw", "dR_dp"])
 
     @cached_property
+    def RJ_dense(self) -> ca.Function:
+        """(a, w, p) -> [R, dR/da, dR/dw] as one dense (nvar, nvar + 2) matrix: the same graph
+        as :attr:`RJ` with one output, for :func:`buffered` (the continuation's evaluations)."""
+        a, w, p, R, J_a, J_w = self._sensitivity_terms
+        return ca.Function("RJ_dense", [a, w, p], [ca.densify(ca.horzcat(R, J_a, J_w))],
+                           ["a", "w", "p"], ["RJ"])
+
+    @cached_property
     def RJ_direction(self) -> ca.Function:
         """(a, w, p, dp) -> R, dR/da, dR/dp dp: the Jacobian along one direction of the
         parameters (a curve in a model parameter), one forward derivative instead of the whole
@@ -143,6 +151,16 @@ class HarmonicBalance:
         dp = ca.MX.sym("dp", p.shape[0])
         return ca.Function("RJ_direction", [a, w, p, dp], [R, J_a, ca.jtimes(R, p, dp)],
                            ["a", "w", "p", "dp"], ["R", "dR_da", "dR_dp_dp"])
+
+    @cached_property
+    def RJ_direction_dense(self) -> ca.Function:
+        """(a, w, p, dp) -> [R, dR/da, dR/dp dp] of :attr:`RJ_direction` as one dense
+        (nvar, nvar + 2) matrix, for :func:`buffered`."""
+        a, w, p, R, J_a, _ = self._sensitivity_terms
+        dp = ca.MX.sym("dp", p.shape[0])
+        return ca.Function("RJ_direction_dense", [a, w, p, dp],
+                           [ca.densify(ca.horzcat(R, J_a, ca.jtimes(R, p, dp)))],
+                           ["a", "w", "p", "dp"], ["RJ"])
 
     @cached_property
     def hill(self) -> ca.Function:
@@ -253,6 +271,29 @@ class HarmonicBalance:
     def coefficients(self, a: np.ndarray) -> np.ndarray:
         """(ndof, 2H+1) view of the unknown vector."""
         return np.asarray(a, dtype=float).reshape(self.ndof, self.settings.size)
+
+
+def buffered(f: ca.Function) -> Callable[..., np.ndarray]:
+    """f's numeric evaluation through CasADi's function buffer, for a Function with one dense
+    output evaluated many times: inputs and output live in numpy arrays bound to f once, so no
+    DM is built or converted per call (that was a third of an evaluation's time for the
+    residual and its Jacobian at H = 12, N = 256, measured). The result is a view of the
+    buffer, overwritten by the next call: copy it (or compute from it) before calling again.
+    One per caller (a buffer is not to be shared between threads)."""
+    buf, trigger = f.buffer()
+    args = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
+    out = np.zeros((f.size2_out(0), f.size1_out(0)))  # CasADi stores column by column
+    for i, x in enumerate(args):
+        buf.set_arg(i, memoryview(x))
+    buf.set_res(0, memoryview(out))
+
+    def evaluate(*values) -> np.ndarray:
+        for x, v in zip(args, values):
+            x[:] = v
+        trigger()
+        return out.T
+    evaluate.buffers = (buf, args, out)  # kept alive with the closure
+    return evaluate
 
 
 #: residuals kept per process, least recently used dropped first: a sweep over many model

@@ -562,7 +562,7 @@ def sweep_values(study: runner.Study, case: str, label: str, grid=(), sample=Non
             rep = run_sweep(spec, folder, overwrite=not same_spec(folder, spec),
                             executor=executor, maps=False, progress=False)
             study.log(f"{label} {variant} n_max {h}: {rep.message}")
-            loaded[h] = _load(folder, spec, load_sweep)
+            loaded[h] = load_sweep(folder)
         s12, s1 = loaded[H], loaded[1]
         for _, row in s12.summary.iterrows():
             t = int(row["task"])
@@ -585,24 +585,6 @@ def sweep_values(study: runner.Study, case: str, label: str, grid=(), sample=Non
         e["score"] = score(e["values"], case_variants(case))
         out.append(e)
     return out
-
-
-def _load(folder, spec, load_sweep):
-    """The sweep just run in ``folder``. If its manifest's spec cannot be read back (a
-    library whose FRFOptions gained a field that ``spec_from_dict`` does not rebuild yet), the
-    spec it was run with is used: it is the same sweep."""
-    try:
-        return load_sweep(folder)
-    except InputError:
-        from pathlib import Path
-
-        from clearance_hbm.sweep import Sweep
-        from clearance_hbm.sweep_store import read_manifest
-
-        sweep = Sweep.__new__(Sweep)
-        sweep.directory, sweep.manifest = Path(folder), read_manifest(folder)
-        sweep.spec, sweep._summary = spec, None
-        return sweep
 
 
 def best_of(rows: list[dict]) -> dict:

@@ -39,3 +39,72 @@ def test_special_points_independent_of_the_far_gap():
         assert 0.616 < sp["neimark_sacker"][1] < 0.622
         assert b.liouville_failures == 0, b.message
     assert max(counts) <= 1.2 * min(counts), counts
+
+
+@pytest.fixture(scope="module")
+def h32_response():
+    """Both doublings and their period-2 branch, resolved at H = 32 (at NLvib's H = 21 the
+    doubled system does not bifurcate: see the test below)."""
+    return frequency_response(load_model(EXAMPLE), 0.8, 0.5, HBSettings(32, 2048))
+
+
+@pytest.mark.slow
+def test_period_two_branch_is_followed_between_the_doublings_at_h32(h32_response):
+    r = h32_response
+    assert r.status == "complete", r.status_reason
+    pd = sorted(s.omega for s in r.special_points
+                if s.kind == "period_doubling" and s.branch == 0)
+    assert np.allclose(pd, [0.7388, 0.75558], atol=2e-4), pd  # shooting, issue 15
+    children = [b for b in r.branches if b.q == 2]
+    assert len(children) == 1, [b.message for b in r.branches]
+    b = children[0]
+    w = b.omega
+    # from the doubling at 0.75558 down to the other one, where it rejoins its parent (the
+    # HBM's rejoin is 1.4e-3 above shooting's doubling at 0.7388: measured 0.74023)
+    assert abs(w[0] - 0.75558) < 2e-4 and b.rejoin is not None, b.message
+    assert 0.738 < w.min() and abs(w[-1] - 0.7388) < 2e-3, (w.min(), w[-1])
+
+
+def _shooting_check(model, omega: float, coefficients: np.ndarray, q: int):
+    from formulation import fourier
+    from simulation.shooting import shoot
+    tau = np.array([0.0])
+    x0 = fourier.evaluate(coefficients, tau)[:, 0]
+    v0 = (omega / q) * fourier.evaluate(coefficients, tau, 1)[:, 0]
+    sh = shoot(model, omega, np.concatenate([x0, v0]), q)
+    assert sh.converged, sh.message
+    return sh, float(np.abs(sh.state0[:model.ndof] - x0).max())
+
+
+@pytest.mark.slow
+def test_stability_agrees_with_shooting_at_sampled_points_at_h32(h32_response):
+    """Hill's verdict against shooting's monodromy at about a dozen points of each branch
+    (those with | |mu| - 1 | > 0.02); the largest |mu| to 1e-3 where the HBM orbit equals
+    shooting's to 3e-5."""
+    model = load_model(EXAMPLE)
+    checked = 0
+    for b in h32_response.branches:
+        for p in b.points[::max(1, len(b) // 12)]:
+            if abs(np.abs(p.multipliers).max() - 1.0) <= 0.02:
+                continue  # next to a bifurcation, where shooting's Newton is ill-conditioned
+            sh, mismatch = _shooting_check(model, p.omega, p.coefficients, b.q)
+            if abs(sh.max_multiplier - 1.0) > 0.02:
+                assert p.stable == sh.stable, (b.q, p.omega, p.multipliers, sh.multipliers)
+                checked += 1
+            if mismatch < 3e-5:
+                assert abs(np.abs(p.multipliers).max() - sh.max_multiplier) < 1e-3, \
+                    (b.q, p.omega, p.multipliers, sh.multipliers)
+    assert checked >= 15, checked
+
+
+@pytest.mark.slow
+def test_at_h21_the_doublings_say_why_no_period_two_branch_starts():
+    """At H = 21 Hill's multiplier -1 is a near miss (a complex pair 1.7e-3 off Im = nu/2):
+    the doubled system's odd-harmonic Jacobian keeps its sign across both doublings, so
+    there is no branch to switch onto; the special points and the message say so."""
+    r = frequency_response(load_model(EXAMPLE), 0.8, 0.5, HBSettings(21, 1024))
+    pds = [s for s in r.special_points if s.kind == "period_doubling"]
+    assert len(pds) == 2 and len(r.branches) == 1
+    for s in pds:
+        assert "near miss" in s.detail and "H = 21" in s.detail, s.detail
+    assert "was not switched onto" in r.message

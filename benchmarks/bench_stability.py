@@ -1,0 +1,206 @@
+"""Stability benchmark (issue 12): the frequency response with stability against a checkout of
+the previous main, the stability's overhead, and the Hill exponent-selection changes along the
+10-inertia chain.
+
+Every curve runs in a fresh process (its Functions built by a short curve first, outside the
+timing); this tree and the baseline alternate, REPEAT times each, and the ratios are of the
+minimum and of the median seconds measured in this one run (machine-dependent: compare the
+ratios). Printed per run: seconds, points, R-and-Jacobian evaluations per point, Hill
+eigenproblems and orbit monodromies per point, special points.
+
+  0. per-point stability verdicts (where | |mu| - 1 | > 0.02) and special points of this tree
+     against the baseline on Case 2 (Omega 0.2-1.6), Fig. 14 (0.2-1.5) and Fig. 12 (1.0-1.9),
+     default frf, H 12 / N 256 and H 24 / N 512;
+  1. Fig. 14 case, Omega 0.2-1.5, default frf (stability, switching), H 12 / N 256 and
+     H 24 / N 512: this tree against the baseline, the special points compared (1e-6 in Omega);
+  2. stability overhead on this tree: ``--no-branch-switching`` (stability on) against
+     ``--no-stability`` on the Fig. 14 case and the 10-inertia chain (dampers c = 0.1,
+     Omega 0.2-1.0);
+  3. the 10-inertia chain, Omega 0.2-1.0, default frf: this tree against the baseline
+     (CHAIN_REPEAT times; the baseline takes minutes), and the number of sign changes of a
+     multiplier test without a critical multiplier (the exponent selection changing) on the
+     chain with Hill at every point, with the orbit monodromy, and with the default screen.
+
+Run: python benchmarks/bench_stability.py --baseline /work/baseline [--repeat 3]
+     [--chain-repeat 1] [--skip-chain] [--skip-verdicts] [--skip-selection]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+RUN = r"""
+import json, sys, time
+sys.path.insert(0, "benchmarks")
+from formulation import cases
+from formulation.residual import HBSettings
+import clearance_hbm.frf as frf
+from bench_foundation import ten_dof_chain
+case, lo, hi, H, N, opts = sys.argv[1], *map(float, sys.argv[2:4]), *map(int, sys.argv[4:6]), \
+    json.loads(sys.argv[6])
+counts = {"hill": 0, "orbit": 0, "tracked": 0}
+def counted(name, f):
+    def g(*a, **k):
+        counts[name] += 1
+        return f(*a, **k)
+    return g
+for name, attr in (("hill", "floquet"), ("orbit", "orbit_monodromy"), ("tracked", "track")):
+    if hasattr(frf, attr):  # the baseline has Hill only
+        setattr(frf, attr, counted(name, getattr(frf, attr)))
+fields = frf.FRFOptions.__dataclass_fields__  # the baseline has fewer options
+options = frf.FRFOptions(**{k: v for k, v in opts.items() if k in fields})
+model = ten_dof_chain(0.1) if case == "chain" else cases.get_case(case)
+w = model.reference_frequency()
+settings = HBSettings(H, N)
+frf.frequency_response(model, lo * w, (lo + 0.02) * w, settings, options)  # builds
+counts.update(hill=0, orbit=0, tracked=0)
+t = time.perf_counter()
+r = frf.frequency_response(model, lo * w, hi * w, settings, options)
+t = time.perf_counter() - t
+points = sum(len(b) for b in r.branches)
+hill_all = counts["hill"]
+out = {"seconds": t, "points": points, "branches": [len(b) for b in r.branches],
+       "evaluations": sum(b.evaluations for b in r.branches) - hill_all,
+       "hill": hill_all, "orbit": counts["orbit"], "tracked": counts["tracked"],
+       "unconfirmed": sum(b.unconfirmed for b in r.branches),
+       "special": [(s.kind, s.branch, s.omega / w) for s in r.special_points]}
+if opts.get("per_point"):
+    out["per_point"] = [[(p.omega / w, float(abs(p.multipliers).max()), bool(p.stable))
+                         for p in b.points] for b in r.branches]
+print(json.dumps(out))
+"""
+
+
+def run(root: str, case: str, lo: float, hi: float, H: int, N: int, **opts) -> dict:
+    out = subprocess.run([sys.executable, "-c", RUN, case, str(lo), str(hi), str(H), str(N),
+                          json.dumps(opts)], cwd=root, env={**os.environ, "PYTHONPATH": root},
+                         capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(f"{root} {case}: {out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def describe(d: dict) -> str:
+    n = d["points"]
+    return (f"{d['seconds']:.2f} s, {n} points {d['branches']}, per point "
+            f"{d['evaluations'] / n:.2f} R+J evaluations, {d['hill'] / n:.2f} Hill "
+            f"eigenproblems, {d.get('tracked', 0) / n:.2f} followed Hill sets, "
+            f"{d['orbit'] / n:.2f} orbit monodromies; {d['unconfirmed']} exponent-selection "
+            f"changes")
+
+
+def alternate(label: str, runs: dict[str, tuple], repeat: int) -> dict[str, list[dict]]:
+    """Each entry of ``runs`` (name -> run() arguments) ``repeat`` times, alternately; prints
+    every run and the min / median seconds."""
+    got: dict[str, list[dict]] = {k: [] for k in runs}
+    for _ in range(repeat):
+        for k, (root, *args) in runs.items():
+            args, opts = args[:-1], args[-1]
+            d = run(root, *args, **opts)
+            got[k].append(d)
+            print(f"  {label} {k}: {describe(d)}", flush=True)
+    for k, ds in got.items():
+        s = [d["seconds"] for d in ds]
+        print(f"  {label} {k}: min {min(s):.3f} s, median {statistics.median(s):.3f} s")
+    return got
+
+
+def ratio(label: str, a: list[dict], b: list[dict]) -> None:
+    sa, sb = [d["seconds"] for d in a], [d["seconds"] for d in b]
+    print(f"  {label}: ratio of min {min(sa) / min(sb):.2f}, of median "
+          f"{statistics.median(sa) / statistics.median(sb):.2f}")
+
+
+def same_special(a: dict, b: dict) -> str:
+    sa, sb = a["special"], b["special"]
+    if [s[:2] for s in sa] != [s[:2] for s in sb]:
+        return f"special points differ: {len(sa)} against {len(sb)}"
+    d = max((abs(x[2] - y[2]) for x, y in zip(sa, sb)), default=0.0)
+    return f"{len(sa)} special points of the same kinds, largest Omega difference {d:.2g}"
+
+
+def verdicts(base: str, H: int) -> None:
+    """Per-point stability verdicts of this tree against the baseline's (its Hill at every
+    point) on Case 2, Fig. 14 and Fig. 12, counted where the baseline's | |mu| - 1 | > 0.02;
+    the points must be the same (the stability does not steer the path)."""
+    for case, lo, hi in (("case2", 0.2, 1.6), ("fig14", 0.2, 1.5), ("fig12", 1.0, 1.9)):
+        a = run(base, case, lo, hi, H, 256 * H // 12, per_point=True)
+        b = run(HERE, case, lo, hi, H, 256 * H // 12, per_point=True)
+        same_points = [len(x) for x in a["per_point"]] == [len(x) for x in b["per_point"]] \
+            and all(abs(p[0] - q[0]) <= 1e-9 for x, y in zip(a["per_point"], b["per_point"])
+                    for p, q in zip(x, y))
+        counted = differ = 0
+        dmu = 0.0
+        for x, y in zip(a["per_point"], b["per_point"]):
+            for p, q in zip(x, y):
+                dmu = max(dmu, abs(p[1] - q[1]))
+                if abs(p[1] - 1.0) > 0.02:
+                    counted += 1
+                    differ += p[2] != q[2]
+        print(f"  H {H} {case}: same points {same_points}; {same_special(a, b)}; verdict "
+              f"differs at {differ} of {counted} counted points; largest max|mu| difference "
+              f"{dmu:.2g}; {a['seconds']:.2f} s against {b['seconds']:.2f} s", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", required=True, help="checkout of the previous main")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--chain-repeat", type=int, default=1)
+    ap.add_argument("--skip-chain", action="store_true")
+    ap.add_argument("--skip-verdicts", action="store_true", help="leave out section 0")
+    ap.add_argument("--skip-selection", action="store_true",
+                    help="leave out the selection-change counts of section 3 (Hill at every "
+                         "point of the chain takes minutes)")
+    args = ap.parse_args()
+    base = os.path.abspath(args.baseline)
+
+    if not args.skip_verdicts:
+        print("0. per-point verdicts and special points against the baseline")
+        for H in (12, 24):
+            verdicts(base, H)
+
+    print("1. Fig. 14 case, Omega 0.2-1.5, default frf: this tree against the baseline")
+    for H, N in ((12, 256), (24, 512)):
+        got = alternate(f"H {H}", {"this tree": (HERE, "fig14", 0.2, 1.5, H, N, {}),
+                                   "baseline": (base, "fig14", 0.2, 1.5, H, N, {})},
+                        args.repeat)
+        ratio(f"H {H} baseline / this tree", got["baseline"], got["this tree"])
+        print(f"  H {H}: {same_special(got['baseline'][0], got['this tree'][0])}")
+
+    print("2. stability overhead (this tree): no switching, stability on / off")
+    cases_ = [("fig14", 0.2, 1.5)] + ([] if args.skip_chain else [("chain", 0.2, 1.0)])
+    for case, lo, hi in cases_:
+        got = alternate(case, {
+            "stability": (HERE, case, lo, hi, 12, 256, {"branch_switching": False}),
+            "no stability": (HERE, case, lo, hi, 12, 256, {"branch_switching": False,
+                                                          "stability": False})}, args.repeat)
+        ratio(f"{case} stability / no stability", got["stability"], got["no stability"])
+
+    if args.skip_chain:
+        return
+    print("3. 10-inertia chain (c = 0.1), Omega 0.2-1.0, default frf")
+    got = alternate("chain", {"this tree": (HERE, "chain", 0.2, 1.0, 12, 256, {}),
+                              "baseline": (base, "chain", 0.2, 1.0, 12, 256, {})},
+                    args.chain_repeat)
+    ratio("chain baseline / this tree", got["baseline"], got["this tree"])
+    print(f"  chain: {same_special(got['baseline'][0], got['this tree'][0])}")
+    if args.skip_selection:
+        return
+    for label, opts in (("Hill at every point", {"stability_screen": False}),
+                        ("orbit monodromy", {"stability_method": "monodromy"}),
+                        ("default (screened Hill)", {})):
+        d = run(HERE, "chain", 0.2, 1.0, 12, 256, **opts)
+        print(f"  chain, {label}: {d['unconfirmed']} exponent-selection changes "
+              f"(sign changes without a critical multiplier); {describe(d)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,156 @@
+"""Floquet multipliers along a branch by a cheap method, with an exact one wherever the cheap
+one cannot vouch for the exact one's verdict.
+
+Generic: two monitors of the same periodic solution, each returning an object with
+``multipliers`` (and ``max_abs``): ``exact`` (for the harmonic balance, Hill's method, whose
+cost grows as the cube of the truncation's size) and ``cheap`` (the frequency response uses
+the monodromy of the orbit, 2 ndof x 2 ndof, on many-DOF models, and Hill's exponents followed
+from the previous point, :mod:`continuation.hill_tracking`, on one DOF; ``cheap`` may return
+None where it cannot stand in, and the exact method then runs). Nothing here knows what they
+compute. The stability verdict is max |mu| < 1; the cheap result stands at a point only if it
+cannot be on the other side of 1 from the exact one there:
+
+- the exact method has been run on this branch and its last run (a *check*) agreed with the
+  cheap one: |max|mu_exact| - max|mu_cheap|| = d <= ``agreement`` (while they disagree, the
+  cheap method is tried again only after 1, 2, 4, ... 16 points of the exact method alone);
+- the cheap max |mu| is farther from 1 than ``margin`` + 3 d (a difference three times the
+  last one measured is still on the same side; the margin keeps the exact method at every
+  point next to a stability change, so that the sign changes of the multiplier test functions
+  are seen on the exact method's values);
+- the cheap max |mu| has not moved more than ``drift`` since the check, and the cheap result's
+  ``signature`` (for the orbit monodromy, how many transition crossings the orbit has) is the
+  check's: the two methods disagree most where the orbit's contacts appear or vanish (a
+  shallow contact of a stiff stop is where the orbit monodromy is off, because the truncated
+  series' contact times are), so every such change is checked.
+
+Everywhere else the exact method runs, becomes the new check and its result is the point's,
+unless it fails its own consistency check (``reliable``; for Hill's method, Liouville's product
+of its multipliers off by more than 1 %: its selection of exponents has gone wrong, which on the
+10-inertia chain at H 12 happens at most points, while the orbit monodromy holds Liouville's
+product exactly). Such a check says nothing about the agreement: the cheap result stands at
+that point, the check's max |mu| and signature are kept (d counted as 0), and the cheap result
+stands without checks for the next 2, 4, ... 16 points (doubling while the checks stay
+inconsistent), after which the exact method runs where the next check is due.
+A test function of the multipliers that changes sign between two points is re-evaluated with
+the exact method at both (:meth:`Screen.exact`, which the continuation engine calls there) and
+the change is located with the exact method at every trial point, so special points are the
+exact method's, located as without the screen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Hashable
+
+from formulation.errors import check_positive
+
+from .problem import ContinuationPoint
+
+Method = Callable[[ContinuationPoint], Any]
+
+
+@dataclass(frozen=True)
+class ScreenOptions:
+    """margin : the cheap result stands only if its max |mu| is farther than margin + 3 d from
+        1 (d the last check's difference). agreement : a check differing by more turns the
+        screen off until a check agrees again. drift : a check once the cheap max |mu| has
+        moved this far from the last check's.
+
+    The defaults were set on the frequency responses of Case 2, Fig. 14 and Fig. 12 (H 12 and
+    24), NLvib's example 03 at H 21 and the 10-inertia chain: with them every verdict where
+    the full method's | |mu| - 1 | > 0.02 and every special point was the full method's
+    (benchmarks/bench_stability.py, tests/test_stability_screen.py); margin 0.02 and drift 0.05
+    gave the same verdicts on the one-DOF cases and 185 full eigenproblems on the chain's
+    curve (Omega 0.2-1.0) against 129."""
+
+    margin: float = 0.01
+    agreement: float = 0.01
+    drift: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("margin", "agreement", "drift"):
+            check_positive(name, getattr(self, name))
+
+
+class Screen:
+    """The monitor of one branch: call it at every point; :meth:`exact` where only the exact
+    method will do. ``is_exact(data)`` tells an exact result from a cheap one; ``signature``
+    (optional) reads the structure of a cheap result that must not change without a check."""
+
+    def __init__(self, cheap: Method, exact: Method, is_exact: Callable[[Any], bool],
+                 options: ScreenOptions = ScreenOptions(),
+                 signature: Callable[[Any], Hashable] | None = None,
+                 reliable: Callable[[Any], bool] | None = None) -> None:
+        self._cheap, self._exact, self._is_exact = cheap, exact, is_exact
+        self.options = options
+        self._signature = signature or (lambda data: None)
+        self._reliable = reliable or (lambda data: True)
+        self._check: tuple[float, float, Hashable] | None = None  # (cheap max, d, signature)
+        self.cheap_count = 0
+        self.exact_count = 0
+        self.unreliable = 0  # checks whose exact result failed its consistency check
+        self.reasons: dict[str, int] = {}  # why the exact method ran, counted
+        self._backoff = 1  # points between tries of the cheap method while they disagree
+        self._skip = 0
+        self._quiet_backoff = 1  # points without checks after inconsistent exact results
+        self._quiet = 0
+
+    def __call__(self, cp: ContinuationPoint) -> Any:
+        if self._skip > 0:
+            # the methods disagreed at the last checks: the exact method alone, the cheap one
+            # tried again after 1, 2, 4, ... 16 points (where they disagree along a whole
+            # stretch, as on a stiff stop's shallow contacts, the cheap one is mostly spared)
+            self._skip -= 1
+            self.reasons["disagreement"] = self.reasons.get("disagreement", 0) + 1
+            self.exact_count += 1
+            return self._exact(cp)
+        cheap = self._cheap(cp)
+        self.cheap_count += 1
+        if self._quiet > 0 and cheap is not None:
+            # the last check's exact result failed its consistency check: the next checks
+            # would most likely too (on the 10-inertia chain 40 of 55 did), so the cheap
+            # result stands for 2, 4, ... 16 points before the exact method is tried again
+            self._quiet -= 1
+            return cheap
+        if cheap is None:  # the cheap method could not stand in here
+            self.reasons["cheap failed"] = self.reasons.get("cheap failed", 0) + 1
+            exact = self._exact(cp)
+            self.exact_count += 1
+            self._check = None if not self._reliable(exact) else \
+                (float(exact.max_abs), 0.0, None)
+            return exact
+        top = float(cheap.max_abs)
+        sig = self._signature(cheap)
+        o = self.options
+        if self._check is None:
+            why = "first"
+        else:
+            top0, d, sig0 = self._check
+            why = "disagreement" if d > o.agreement else \
+                "near 1" if abs(top - 1.0) <= o.margin + 3.0 * d else \
+                "drift" if abs(top - top0) > o.drift else \
+                "signature" if sig != sig0 else ""
+            if not why:
+                return cheap
+        self.reasons[why] = self.reasons.get(why, 0) + 1
+        exact = self._exact(cp)
+        self.exact_count += 1
+        if not self._reliable(exact):
+            self.unreliable += 1
+            self._check = (top, 0.0, sig)
+            self._quiet_backoff = min(2 * self._quiet_backoff, 16)
+            self._quiet = self._quiet_backoff
+            return cheap
+        self._quiet_backoff = 1
+        d = abs(float(exact.max_abs) - top)
+        self._check = (top, d, sig)
+        self._backoff = min(2 * self._backoff, 16) if d > o.agreement else 1
+        self._skip = self._backoff - 1 if d > o.agreement else 0
+        return exact
+
+    def exact(self, cp: ContinuationPoint) -> Any:
+        """The exact result at cp: its data if that is one already, else computed."""
+        if cp.data is not None and self._is_exact(cp.data):
+            return cp.data
+        self.exact_count += 1
+        return self._exact(cp)

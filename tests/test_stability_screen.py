@@ -1,0 +1,168 @@
+"""The stability screen (continuation.screen): a cheap method at every point (Hill's exponents
+followed from the previous point on one DOF, the orbit monodromy on several), Hill's full
+eigenproblem where the cheap one cannot vouch for its verdict; the curve's special points and
+verdicts are Hill's."""
+
+import os
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from clearance_hbm.frf import FRFOptions, frequency_response
+from continuation.problem import ContinuationPoint
+from continuation.screen import Screen, ScreenOptions
+from formulation.cases import fig14
+from formulation.model_io import load_model
+from formulation.errors import InputError
+from formulation.residual import HBSettings
+
+
+def two_dof():
+    return load_model(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                   "clearance_hbm", "examples", "two_dof.toml"))
+
+
+def _result(top: float, method: str, crossings: int = 2, liouville: float = 0.0):
+    return SimpleNamespace(max_abs=top, method=method, crossings=crossings,
+                           liouville_error=liouville)
+
+
+class _Fake:
+    """Cheap and exact results read off a table per point index."""
+
+    def __init__(self, cheap, exact):
+        self.cheap, self.exact, self.calls = cheap, exact, []
+
+    def screen(self, options=ScreenOptions()):
+        return Screen(lambda cp: self.cheap[int(cp.y[0])],
+                      lambda cp: self.calls.append(int(cp.y[0])) or self.exact[int(cp.y[0])],
+                      lambda d: d.method == "exact", options, lambda d: d.crossings,
+                      lambda d: d.liouville_error <= 0.01)
+
+
+def _cp(i: int) -> ContinuationPoint:
+    return ContinuationPoint(np.array([float(i)]), np.zeros(1), 0, 0.0, 0.0)
+
+
+def test_screen_runs_the_exact_method_only_where_it_must():
+    cheap = [_result(0.5, "cheap"), _result(0.51, "cheap"),   # first: exact; then cheap
+             _result(0.992, "cheap"),                         # near 1: exact
+             _result(0.97, "cheap"), _result(0.7, "cheap"),   # 0.97 far enough; 0.7 drifted
+             _result(0.7, "cheap", crossings=4),              # contacts changed
+             _result(0.7, "cheap", crossings=4)]
+    exact = [_result(c.max_abs + 1e-3, "exact", c.crossings) for c in cheap]
+    fake = _Fake(cheap, exact)
+    s = fake.screen()
+    got = [s(_cp(i)).method for i in range(len(cheap))]
+    assert got == ["exact", "cheap", "exact", "cheap", "exact", "exact", "cheap"]
+    assert s.reasons == {"first": 1, "near 1": 1, "drift": 1, "signature": 1}
+    assert (s.cheap_count, s.exact_count) == (7, 4)
+
+
+def test_screen_turns_off_where_the_methods_disagree():
+    cheap = [_result(0.5, "cheap")] * 4
+    exact = [_result(0.8, "exact"), _result(0.5005, "exact"), _result(0.5, "exact"),
+             _result(0.5, "exact")]
+    cheap = [_result(0.5, "cheap")] * 8
+    exact = [_result(0.8, "exact")] * 4 + [_result(0.5, "exact")] * 4
+    s = _Fake(cheap, exact).screen()
+    got = [s(_cp(i)).method for i in range(8)]
+    # the checks disagree by 0.3 at points 0 and 2 (point 1 exact alone, no cheap try), so
+    # points 3-5 are exact alone; point 6's check agrees, point 7 is cheap
+    assert got == ["exact"] * 7 + ["cheap"]
+    assert s.cheap_count == 4 and s.reasons == {"first": 1, "disagreement": 6}
+
+
+def test_an_inconsistent_exact_result_leaves_the_cheap_one_standing():
+    cheap = [_result(0.5, "cheap")] * 3
+    exact = [_result(0.05, "exact", liouville=3.0)] * 3
+    s = _Fake(cheap, exact).screen()
+    assert [s(_cp(i)).method for i in range(3)] == ["cheap"] * 3
+    assert s.unreliable == 1 and s.exact_count == 1
+
+
+def test_exact_reuses_exact_data():
+    fake = _Fake([_result(0.5, "cheap")], [_result(0.5, "exact")])
+    s = fake.screen()
+    cp = _cp(0)
+    cp.data = _result(0.4, "exact")
+    assert s.exact(cp) is cp.data and fake.calls == []
+    cp.data = _result(0.4, "cheap")
+    assert s.exact(cp).method == "exact" and fake.calls == [0]
+
+
+def test_screen_options_are_checked():
+    with pytest.raises(InputError):
+        ScreenOptions(margin=0.0)
+    with pytest.raises(InputError):
+        FRFOptions(stability_screen=1)
+
+
+@pytest.mark.parametrize("model, lo, hi, H, tol", [
+    (fig14(), 0.6, 0.8, 24, 1e-8),      # one DOF: Hill's exponents followed
+    (two_dof(), 0.5, 0.8, 12, 0.02)])   # two DOF (companion 100): the orbit monodromy
+def test_screened_curve_has_hills_special_points_and_verdicts(model, lo, hi, H, tol):
+    """The same points, the same special points (located with Hill at every trial point) and
+    the same verdict as Hill's full eigenproblem at every point away from |mu| = 1, with the
+    full eigenproblem at a minority of the points; the multipliers stored at the screened
+    points are the followed ones (Hill's to rounding) or the orbit monodromy's."""
+    w = model.reference_frequency()
+    runs = {scr: frequency_response(model, lo * w, hi * w, HBSettings(H, 256 * H // 12),
+                                    FRFOptions(branch_switching=False, stability_screen=scr))
+            for scr in (False, True)}
+    hill, screened = runs[False].branches[0], runs[True].branches[0]
+    assert len(hill) == len(screened)
+    assert np.array_equal(hill.omega, screened.omega)
+    mu_h = np.array([np.abs(p.multipliers).max() for p in hill.points])
+    mu_s = np.array([np.abs(p.multipliers).max() for p in screened.points])
+    away = np.abs(mu_h - 1) > 0.02
+    assert away.sum() > 0.8 * len(hill)
+    assert np.array_equal(hill.stable[away], screened.stable[away])
+    assert np.max(np.abs(mu_h - mu_s)) < tol
+    sp_h = [(s.kind, s.omega) for s in runs[False].special_points]
+    sp_s = [(s.kind, s.omega) for s in runs[True].special_points]
+    assert [k for k, _ in sp_h] == [k for k, _ in sp_s] and len(sp_h) >= 2
+    assert np.allclose([w for _, w in sp_h], [w for _, w in sp_s], rtol=0, atol=1e-9)
+    # Hill's own multipliers at the special points
+    for a, b in zip(runs[False].special_points, runs[True].special_points):
+        assert np.allclose(np.abs(a.multipliers), np.abs(b.multipliers), atol=1e-9)
+    # the screen spared Hill at most points (branch evaluations count Hill's too)
+    assert screened.evaluations < hill.evaluations - 0.5 * len(hill)
+
+
+def test_engine_locates_a_screened_event_on_the_exact_values():
+    """On the line R(y) = y0 - y1, with a cheap monitor whose test value is off by 0.01 from
+    the exact one: the event is found from the cheap values, both ends are given the exact
+    data, and the zero located is the exact one's (y1 = 0.5), every trial point exact."""
+    from continuation.problem import Event
+    from continuation.pseudo_arclength import (ContinuationOptions, ContinuationProblem,
+                                               PseudoArclength)
+
+    def evaluate(y):
+        return np.array([y[0] - y[1]]), np.array([[1.0, -1.0]])
+
+    engine = PseudoArclength(ContinuationProblem(evaluate, np.ones(2), bounds={-1: (0.0, 1.0)}),
+                             ContinuationOptions(step=0.05, max_step=0.05))
+    cheap = lambda cp: SimpleNamespace(g=cp.y[1] - 0.49, method="cheap")
+    exact = lambda cp: cp.data if getattr(cp.data, "method", "") == "exact" else \
+        SimpleNamespace(g=cp.y[1] - 0.5, method="exact")
+    ev = Event("zero", lambda cp: cp.data.g)
+    res = engine.run(np.zeros(2), monitor=cheap, exact=exact, events=[ev])
+    assert len(res.events) == 1
+    found = res.events[0]
+    assert abs(found.point.y[1] - 0.5) < 1e-9 and found.point.data.method == "exact"
+    i = found.index
+    assert res.points[i].data.method == res.points[i + 1].data.method == "exact"
+    assert sum(p.data.method == "cheap" for p in res.points) >= len(res.points) - 3
+
+
+def test_inconsistent_checks_back_off():
+    """After a check whose exact result fails its consistency check, the cheap result stands
+    without checks for 2, then 4 points (every point here would otherwise be checked)."""
+    cheap = [_result(0.5 + 0.2 * (i % 2), "cheap") for i in range(10)]  # drift at every point
+    exact = [_result(0.05, "exact", liouville=3.0)] * 10
+    fake = _Fake(cheap, exact)
+    s = fake.screen()
+    assert [s(_cp(i)).method for i in range(10)] == ["cheap"] * 10
+    assert fake.calls == [0, 3, 8] and s.unreliable == 3
