@@ -125,8 +125,8 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
     """The table the ``validate`` command prints."""
     check_positive("tol", tol)
     head = (f"{'branch':>6} {'q':>2} {'Omega':>9} {'HBM max':>10} {'shoot max':>10} "
-            f"{'HBM min':>10} {'shoot min':>10} {'|d| max':>9} {'Hill |mu|':>9} "
-            f"{'mono |mu|':>9} {'Hill':>8} {'monodr.':>8}  check")
+            f"{'HBM min':>10} {'shoot min':>10} {'|d| max':>9} {'HBM |mu|':>9} "
+            f"{'shoot |mu|':>10} {'HBM':>8} {'shooting':>8}  check")
     lines = [head, "-" * len(head)]
     for r in rows:
         hill = "-" if r.hill_stable is None else ("stable" if r.hill_stable else "unstable")
@@ -140,11 +140,11 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
         hm = "-" if r.hill_max_multiplier is None else f"{r.hill_max_multiplier:9.4f}"
         lines.append(f"{r.branch:>6} {r.q:>2} {r.Omega:9.5f} {r.hbm_max:10.6f} "
                      f"{r.shoot_max:10.6f} {r.hbm_min:10.6f} {r.shoot_min:10.6f} "
-                     f"{r.error:9.2e} {hm:>9} {r.monodromy_max_multiplier:9.4f} {hill:>8} "
+                     f"{r.error:9.2e} {hm:>9} {r.monodromy_max_multiplier:10.4f} {hill:>8} "
                      f"{mono:>8}  {verdict}")
     failed = sum(not r.passes(tol) for r in rows)
     near = sum(r.near_critical for r in rows)
     lines.append(f"{len(rows)} point(s) checked, {failed} failed (tolerance {tol:g} on max, min "
-                 f"and mean, and Hill's stability against the monodromy's; {near} point(s) with "
-                 f"|mu| within {NEAR_CRITICAL:g} of 1 reported but not counted)")
+                 f"and mean, and the HBM's stability against shooting's monodromy; {near} "
+                 f"point(s) with |mu| within {NEAR_CRITICAL:g} of 1 reported but not counted)")
     return "\n".join(lines)
