@@ -310,28 +310,12 @@ def _print(result, data: dict, scale: float, files: list[Path]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``clearance-hbm optimise`` on its own (until it is wired into clearance_hbm.cli): the
-    same parsing and error handling (bad input one line, exit 2)."""
-    from clearance_hbm.cli import _Parser
+    """``python -m clearance_hbm.cli_optimise ARGS`` = ``clearance-hbm optimise ARGS`` (the
+    command line's own error handling: one line, exit 2 for bad input, 130 when
+    interrupted)."""
+    from .cli import main as cli_main
 
-    parser = _Parser(prog="clearance-hbm")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_parser(sub)
-    try:
-        args = parser.parse_args(["optimise", *(sys.argv[1:] if argv is None else argv)])
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return run(args)
-    except InputError as exc:
-        print(f"clearance-hbm optimise: error: {exc}", file=sys.stderr)
-        return 2
-    except Exception as exc:
-        if os.environ.get("CLEARANCE_HBM_DEBUG"):
-            raise
-        print(f"clearance-hbm optimise: internal error ({type(exc).__name__}): {exc} "
-              "(set CLEARANCE_HBM_DEBUG=1 for the traceback)", file=sys.stderr)
-        return 3
+    return cli_main(["optimise", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
