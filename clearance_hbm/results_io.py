@@ -37,7 +37,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -106,6 +106,27 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, complex):
         return [value.real, value.imag]
     raise TypeError(f"option value {value!r} of type {type(value).__name__} cannot be saved")
+
+
+def plain(value: Any, infinity_as_text: bool = False) -> Any:
+    """A JSON-safe copy of ``value``: numpy scalars and arrays to Python, mappings with string
+    keys, NaN to None; an infinity to None, or with ``infinity_as_text`` to "inf" / "-inf"
+    (where an infinite number is a result, as a crossover frequency can be)."""
+    if isinstance(value, Mapping):
+        return {str(k): plain(v, infinity_as_text) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [plain(v, infinity_as_text) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        if math.isfinite(value):
+            return float(value)
+        if math.isnan(value) or not infinity_as_text:
+            return None
+        return "inf" if value > 0 else "-inf"
+    return value
 
 
 # -- saving -------------------------------------------------------------------------------------

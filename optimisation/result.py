@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from clearance_hbm.results_io import plain
 
 from .problem import MEASURE, DesignProblem
 from .scan import MAXIMA, OBJECTIVE, Scan, constraint_scale
@@ -139,7 +140,7 @@ class OptimisationResult:
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON of ``optimum.json`` and ``--json``."""
-        return _plain({
+        return plain({
             "status": self.status, "message": self.message, "parameters": self.parameters,
             "objective": self.objective, "objective_measure": self.problem.objective,
             "highest_stable": self.optimum.highest_stable,
@@ -161,21 +162,6 @@ class OptimisationResult:
                          "samples": self.problem.settings.samples},
             "history": self.history,
         })
-
-
-def _plain(value: Any) -> Any:
-    """JSON-safe: numpy to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 HISTORY_COLUMNS = ("kind", "round", "iteration")

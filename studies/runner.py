@@ -23,6 +23,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from clearance_hbm.results_io import plain
 from formulation.errors import InputError
 
 #: where a study writes when no --out is given (one sub-folder per study)
@@ -155,21 +156,9 @@ class Study:
 
 
 def _plain(value: Any) -> Any:
-    """JSON-safe copy: numpy scalars and arrays to Python, NaN to None, infinities to the
-    strings "inf" / "-inf" (JSON has no infinity; an infinite crossover frequency is a result)."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        if math.isnan(value):
-            return None
-        return float(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
-    return value
+    """JSON-safe copy; an infinity is kept as text (an infinite crossover frequency is a
+    result)."""
+    return plain(value, infinity_as_text=True)
 
 
 def _show(value: Any) -> str:
