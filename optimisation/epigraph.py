@@ -54,13 +54,15 @@ class RoundResult:
 
 
 class _Rows(ca.Callback):
-    """x = [z, t] -> the scaled rows; Jacobian from :meth:`Epigraph.evaluate`."""
+    """x = [z, t] -> the scaled rows (``jacobian`` False, with this class's Jacobian as its
+    own) or their Jacobian (True); both from :meth:`Epigraph.evaluate`."""
 
-    def __init__(self, epigraph: "Epigraph") -> None:
+    def __init__(self, epigraph: "Epigraph", jacobian: bool = False) -> None:
         ca.Callback.__init__(self)
-        self.epigraph = epigraph
-        self.jac = _RowsJacobian(epigraph)  # kept alive: CasADi holds only a reference
-        self.construct("epigraph_rows", {})
+        self.epigraph, self.is_jacobian = epigraph, jacobian
+        # kept alive: CasADi holds only a reference
+        self.jac = None if jacobian else _Rows(epigraph, jacobian=True)
+        self.construct("epigraph_rows_jacobian" if jacobian else "epigraph_rows", {})
 
     def get_n_in(self) -> int:
         return 1
@@ -72,40 +74,18 @@ class _Rows(ca.Callback):
         return ca.Sparsity.dense(self.epigraph.nx, 1)
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self.epigraph.m, 1)
+        return ca.Sparsity.dense(self.epigraph.m, self.epigraph.nx if self.is_jacobian else 1)
 
     def eval(self, arg: list) -> list:
-        return [self.epigraph.evaluate(np.asarray(arg[0], float).ravel())[0]]
+        return [self.epigraph.evaluate(np.asarray(arg[0], float).ravel())[int(self.is_jacobian)]]
 
     def has_jacobian(self) -> bool:
-        return True
+        return not self.is_jacobian
 
     def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
         x = ca.MX.sym("x", self.epigraph.nx)
         out = ca.MX.sym("out", ca.Sparsity(self.epigraph.m, 1))  # nominal output, not used
         return ca.Function(name, [x, out], [self.jac(x)], inames, onames, opts)
-
-
-class _RowsJacobian(ca.Callback):
-    def __init__(self, epigraph: "Epigraph") -> None:
-        ca.Callback.__init__(self)
-        self.epigraph = epigraph
-        self.construct("epigraph_rows_jacobian", {})
-
-    def get_n_in(self) -> int:
-        return 1
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self.epigraph.nx, 1)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self.epigraph.m, self.epigraph.nx)
-
-    def eval(self, arg: list) -> list:
-        return [self.epigraph.evaluate(np.asarray(arg[0], float).ravel())[1]]
 
 
 class _Iterations(ca.Callback):
