@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from formulation.errors import InputError
+from formulation.model_io import read_toml
 
 #: the command line's defaults (a spec file's values come between these and the flags)
 DEFAULTS: dict[str, Any] = {"objective": "p2p", "band": (0.2, 1.6), "omega_unit": "dimensionless",
@@ -102,21 +103,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _load_toml(path: str, what: str) -> dict:
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{what} {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{what} {path} cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{what} {path} is not valid TOML: {exc}") from None
-
-
 def _load_case_table(table: Any, where: str):
     from optimisation.problem import LoadCase
 
@@ -138,7 +124,7 @@ def _load_case_table(table: Any, where: str):
 
 def _settings(args: argparse.Namespace) -> dict[str, Any]:
     """Defaults, then the spec file, then the flags."""
-    spec = _load_toml(args.spec, "spec file") if args.spec else {}
+    spec = read_toml(args.spec, "spec file") if args.spec else {}
     unknown = sorted(set(spec) - SPEC_KEYS)
     if unknown:
         raise InputError(f"unknown key(s) {', '.join(unknown)} in spec file {args.spec}; "
@@ -163,7 +149,7 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
              for i, t in enumerate(spec.get("load_case", []))]
     for text in args.load_case:
         if text.endswith(".toml"):
-            cases.append(_load_case_table(_load_toml(text, "load-case file"), text))
+            cases.append(_load_case_table(read_toml(text, "load-case file"), text))
         else:
             from optimisation.problem import parse_load_case
 

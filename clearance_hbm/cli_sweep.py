@@ -89,18 +89,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _spec_file(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> None:
     """Fill ``args`` from a TOML spec file where the command line left the default."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
+    from formulation.model_io import read_toml
 
     path = Path(args.spec)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise InputError(f"spec file {path} cannot be read: {exc.strerror}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"spec file {path} is not valid TOML: {exc}") from None
+    data = read_toml(path, "spec file")
     allowed = set(parser_defaults) - {"spec", "json", "quiet", "command"}
     flips = {"stability": "no_stability", "branch_switching": "no_branch_switching",
              "maps": "no_maps"}

@@ -66,17 +66,24 @@ from .excitation import Excitation, Harmonic
 from .models import SdofModel, TwoDofModel
 
 
+def read_toml(path: str | Path, what: str = "model file") -> dict:
+    """A TOML file as a dict; a missing, unreadable or invalid file is one InputError naming
+    ``what`` it is and the path."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{what} {path} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{what} {path} is not valid TOML: {exc}") from None
+
+
 def load_model(path: str | Path):
     """Read a model from a TOML file (see the module docstring for the format)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"model file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"model file {path} cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"model file {path} is not valid TOML: {exc}") from None
+    data = read_toml(path)
     try:
         return model_from_dict(data)
     except InputError as exc:
