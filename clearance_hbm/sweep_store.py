@@ -27,7 +27,7 @@ import re
 import shutil
 import uuid
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -113,32 +113,29 @@ def part_name(index: int) -> str:
     return f"part-{index:06d}.parquet"
 
 
+def _replace_atomic(path: Path, mode: str, write: Callable[[Any], None]) -> None:
+    """``write(fh)`` into a hidden temporary file beside ``path``, flushed and synced, then
+    renamed onto ``path`` (os.replace): a reader sees the old file or the whole new one."""
+    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.tmp"
+    try:
+        with open(tmp, mode) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def write_atomic(path: Path, table) -> None:
     """Write a Parquet table to ``path`` through a hidden temporary file and os.replace."""
     _, pq = _pa()
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.tmp"
-    try:
-        with open(tmp, "wb") as fh:
-            pq.write_table(table, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _replace_atomic(path, "wb", lambda fh: pq.write_table(table, fh))
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.tmp"
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _replace_atomic(path, "w", lambda fh: fh.write(text))
 
 
 def read_manifest(directory: str | Path) -> dict[str, Any]:
