@@ -134,10 +134,9 @@ class PeakSystem:
         return newton(lambda x: self.evaluate(x), x0, tol, max_iter)
 
     # -- the bordered system G of the module docstring ------------------------------------------
-    def _bordered(self, z: np.ndarray, c: np.ndarray, p: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """G, dG/dz, the tangent t and the adjoint mu at z for the border c."""
-        n = self.nvar
+    def _bordered(self, z: np.ndarray, c: np.ndarray) -> "_Bordered":
+        """G, dG/dz and what the sensitivities need, at z for the border c."""
+        n, p = self.nvar, self.p
         a, w = z[:n], float(z[n])
         r, Ja, Jw = self.hb.RJ(a, w, p)
         B = np.empty((n + 1, n + 1))
@@ -148,43 +147,55 @@ class PeakSystem:
         e = np.zeros(n + 1)
         e[n] = 1.0
         t = lu_solve(lu, e)
-        gz, _ = self._f["grad"](a, w, p)
-        gz = np.asarray(gz, float).ravel()
+        gz, J_p = (np.asarray(v, float).ravel() for v in self._f["grad"](a, w, p))
         mu = lu_solve(lu, gz, trans=1)
-        row = np.asarray(self._f["row"](a, w, p, mu[:n] / self.s, t)[0], float).ravel()
+        row, g_p = (np.asarray(v, float).ravel()
+                    for v in self._f["row"](a, w, p, mu[:n] / self.s, t))
         G = np.append(np.asarray(r, float).ravel() / self.s, gz @ t)
-        return G, np.vstack([B[:n], row]), t, mu
+        return _Bordered(G, np.vstack([B[:n], row]), mu[:n], g_p, J_p)
 
     def locate(self, a: np.ndarray, w: float, direction: np.ndarray,
-               tol: float = 1e-10, max_iter: int = 30
-               ) -> tuple[NewtonIterate, np.ndarray, np.ndarray]:
+               tol: float = 1e-10, max_iter: int = 30) -> tuple[NewtonIterate, np.ndarray, Any]:
         """Newton on G = 0 from the branch point (a, w), ``direction`` the branch's direction
         there (unscaled dz). Returns the iterate, x = [a, w, lambda] of F (lambda = mu_R) and
-        the border c used."""
+        the bordered system at x for :meth:`bordered_sensitivities` (None unless converged)."""
         c = np.asarray(direction, float) / np.linalg.norm(direction)
-        it = newton(lambda z: self._bordered(z, c, self.p)[:2],
-                    np.append(np.asarray(a, float).ravel(), float(w)), tol, max_iter)
-        mu = self._bordered(it.x, c, self.p)[3] if it.converged else np.zeros(self.nvar + 1)
-        return it, np.concatenate([it.x, mu[:self.nvar]]), c
+        last: list[_Bordered] = []
 
-    def bordered_sensitivities(self, x: np.ndarray, border: np.ndarray,
+        def fun(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            last[:] = [self._bordered(z, c)]
+            return last[0].G, last[0].jacobian
+
+        it = newton(fun, np.append(np.asarray(a, float).ravel(), float(w)), tol, max_iter)
+        if not it.converged:
+            return it, np.concatenate([it.x, np.zeros(self.nvar)]), None
+        # newton's last evaluation is at the converged point
+        return it, np.concatenate([it.x, last[0].lam]), last[0]
+
+    def bordered_sensitivities(self, x: np.ndarray, at: "_Bordered",
                                directions: Sequence[np.ndarray]) -> list[tuple[float, float]]:
-        """(d J*/d mu, d w*/d mu) along each parameter direction dp at the peak x located with
-        ``border``."""
+        """(d J*/d mu, d w*/d mu) along each parameter direction dp at the peak x, ``at`` the
+        bordered system there (from :meth:`locate`)."""
         n = self.nvar
-        z, lam = x[: n + 1], x[n + 1:]
-        a, w = z[:n], float(z[n])
-        _, Gz, t, mu = self._bordered(z, border, self.p)
-        R_p = np.asarray(self.hb.RJp(a, w, self.p)[3], float) / self.s
-        g_p = np.asarray(self._f["row"](a, w, self.p, mu[:n] / self.s, t)[1], float).ravel()
-        _, J_p = self._f["grad"](a, w, self.p)
-        J_p = np.asarray(J_p, float).ravel()
-        lu = lu_factor(Gz)
+        R_p = np.asarray(self.hb.RJp(x[:n], float(x[n]), self.p)[3], float) / self.s
+        lu = lu_factor(at.jacobian)
         out = []
         for dp in directions:
-            dz = -lu_solve(lu, np.append(R_p @ dp, g_p @ dp))
-            out.append((float(J_p @ dp - lam @ (R_p @ dp)), float(dz[n])))
+            dz = -lu_solve(lu, np.append(R_p @ dp, at.g_p @ dp))
+            out.append((float(at.J_p @ dp - at.lam @ (R_p @ dp)), float(dz[n])))
         return out
+
+
+@dataclass
+class _Bordered:
+    """The bordered system at one z: G, dG/dz, lambda = mu_R (the KKT multiplier at a peak),
+    dg/dp and dJ/dp."""
+
+    G: np.ndarray
+    jacobian: np.ndarray
+    lam: np.ndarray
+    g_p: np.ndarray
+    J_p: np.ndarray
 
 
 _FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
@@ -270,7 +281,7 @@ def _locate(system: PeakSystem, b: Branch, i: int, values: np.ndarray,
     ns = [b.points[j] for j in (i - 1, i + 1)]
     direction = np.append(ns[1].coefficients.ravel() - ns[0].coefficients.ravel(),
                           ns[1].omega - ns[0].omega)
-    it, x, border = system.locate(pt.coefficients.ravel(), pt.omega, direction)
+    it, x, at = system.locate(pt.coefficients.ravel(), pt.omega, direction)
     located, message = it.converged, "located" if it.converged else \
         f"not located (Newton: {it.message}); best branch point"
     if located:
@@ -292,7 +303,7 @@ def _locate(system: PeakSystem, b: Branch, i: int, values: np.ndarray,
     _order(peak, system, b, i, values)
     _stability(peak, system, b, i)
     if located and lenses:
-        _sensitivities(peak, system, x, border, lenses, w_r)
+        _sensitivities(peak, system, x, at, lenses, w_r)
     peak.message += f" ({time.perf_counter() - t:.3g} s)"
     return peak
 
@@ -341,9 +352,9 @@ def _stability(peak: Peak, system: PeakSystem, b: Branch, i: int) -> None:
     peak.stable, peak.max_abs_multiplier = f.stable, f.max_abs
 
 
-def _sensitivities(peak: Peak, system: PeakSystem, x: np.ndarray, border: np.ndarray,
+def _sensitivities(peak: Peak, system: PeakSystem, x: np.ndarray, at: "_Bordered",
                    lenses: list[ParameterLens], w_r: float) -> None:
-    rates = system.bordered_sensitivities(x, border,
+    rates = system.bordered_sensitivities(x, at,
                                           [lens.direction(system.p.size) for lens in lenses])
     for lens, (value, omega) in zip(lenses, rates):
         peak.sensitivities[lens.name] = {"value": value, "omega": omega, "Omega": omega / w_r}
