@@ -55,6 +55,7 @@ from formulation.monodromy import orbit_monodromy
 from formulation.residual import HBSettings, buffered
 from formulation.resources import check_memory
 
+from .bifurcation_systems import odd_indices
 from .branch import (FOLD, NEIMARK_SACKER, PERIOD_DOUBLING, Branch, BranchPoint,
                      FrequencyResponse, SpecialPoint)
 from .point import PointOptions, solve_point
@@ -783,11 +784,7 @@ def _why_no_doubled_branch(child: _Tracer, parent: Branch, sp: SpecialPoint) -> 
     the doubling. Where it keeps its sign, Hill's multiplier -1 is a near miss of the
     truncated spectrum (NLvib's example 03 at H 21: a pair of exponents 1.7e-3 off the line
     Im = nu/2, read as a real crossing; at H 32 the sign changes and the branch exists)."""
-    S, ndof = child.settings.size, child.ndof
-    k = np.arange(1, child.settings.harmonics + 1)
-    odd = np.zeros(S, bool)
-    odd[2 * k[k % 2 == 1] - 1] = odd[2 * k[k % 2 == 1]] = True
-    idx = np.flatnonzero(np.tile(odd, ndof))
+    idx = odd_indices(child.ndof, child.settings.harmonics)
     signs = []
     for pt in parent.points[sp.index: sp.index + 2]:
         value = pt.omega if pt.parameter is None else pt.parameter
