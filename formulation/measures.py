@@ -80,6 +80,32 @@ _DESCRIPTION = {
 
 
 # -- exact extremes of a truncated Fourier series ----------------------------------------------
+def _candidate_maxima(C: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The search of :func:`series_maxima` for the rows of C (m, 2H+1), each finite and not
+    constant, all at once: (row, value, tau) of every refined candidate, and each row's best
+    sample (value, tau)."""
+    H = (C.shape[1] - 1) // 2
+    amp = fourier.amplitudes(C)
+    n = 8 * (2 * H + 1)
+    h = 2.0 * np.pi / n
+    dC = C @ fourier.derivative(H).T
+    x, g = fourier.sample(C, n), fourier.sample(dC, n)
+    k = np.arange(1, H + 1)
+    scale = np.abs(C[:, 0]) + amp.sum(axis=1)
+    level = x.max(axis=1) - (amp @ (k * k)) * h * h / 8.0 - 1e-14 * scale
+    xn, gn = np.roll(x, -1, axis=1), np.roll(g, -1, axis=1)
+    rows, cells = np.nonzero((g > 0.0) & (gn <= 0.0) & (np.maximum(x, xn) >= level[:, None]))
+    best_tau = np.argmax(x, axis=1) * h
+    best = fourier.series_at(C, best_tau)
+    # x' = 0 in every candidate interval at once (Newton kept in the bracket); where the
+    # pointwise x' at an end disagrees with the FFT's sign, x' is zero to rounding there
+    lo, hi = cells * h, (cells + 1) * h
+    t = fourier.bracketed_roots(dC[rows], np.zeros(rows.size), lo, hi,
+                                fourier.series_at(dC[rows], lo)) if rows.size else lo
+    values = fourier.series_at(C[rows], t) if rows.size else lo
+    return rows, values, t % (2.0 * np.pi), best, best_tau
+
+
 def series_maxima(c: np.ndarray) -> np.ndarray:
     """Local maxima of x(tau) = c0 + sum_k c_k cos k tau + s_k sin k tau (Eq. 7) that can be
     the global one: rows (value, tau), tau in [0, 2 pi), largest value first.
@@ -97,33 +123,13 @@ def series_maxima(c: np.ndarray) -> np.ndarray:
         raise InputError(f"a series needs 2H+1 coefficients (got {c.size})")
     if not np.all(np.isfinite(c)):
         return np.array([[math.nan, math.nan]])
-    H = (c.size - 1) // 2
-    amp = fourier.amplitudes(c)
-    if H == 0 or not np.any(amp > 0.0):
+    if c.size == 1 or not np.any(fourier.amplitudes(c) > 0.0):
         return np.array([[float(c[0]), 0.0]])  # constant: every tau is a maximiser
-    n = 8 * (2 * H + 1)
-    h = 2.0 * np.pi / n
-    x = fourier.sample(c, n)
-    g = fourier.sample(fourier.derivative(H) @ c, n)
-    k = np.arange(1, H + 1)
-    scale = abs(c[0]) + float(np.sum(amp))
-    level = x.max() - float(np.sum(k * k * amp)) * h * h / 8.0 - 1e-14 * scale
-    nxt = np.roll(np.arange(n), -1)
-    cand = np.flatnonzero((g > 0.0) & (g[nxt] <= 0.0) & (np.maximum(x, x[nxt]) >= level))
-    rows = []
-    if cand.size:
-        # x' = 0 in every candidate interval at once (Newton kept in the bracket); where the
-        # pointwise x' at an end disagrees with the FFT's sign, x' is zero to rounding there
-        dc = fourier.derivative(H) @ c
-        lo, hi = cand * h, (cand + 1) * h
-        t = fourier.bracketed_roots(dc, np.zeros(cand.size), lo, hi,
-                                    fourier.series_at(dc, lo))
-        rows = list(zip(fourier.series_at(c, t), t % (2.0 * np.pi)))
-    i_best = int(np.argmax(x))
-    best = (float(fourier.series_at(c, np.array([i_best * h]))[0]), i_best * h)
+    _, values, taus, best, best_tau = _candidate_maxima(c[None, :])
+    rows = list(zip(values, taus))
     if not rows or max(r[0] for r in rows) < best[0]:
         # never below the best sample (a safeguard for the pathological case above)
-        rows.append(best)
+        rows.append((float(best[0]), float(best_tau[0])))
     return np.array(sorted(rows, key=lambda r: -r[0]))
 
 
@@ -132,33 +138,14 @@ def series_max_rows(C: np.ndarray) -> np.ndarray:
     candidates, refinement and safeguard) for all rows at once, for the values of a measure
     along a whole branch."""
     C = np.asarray(C, dtype=float)
-    m, size = C.shape
-    H = (size - 1) // 2
-    out = C[:, 0].copy()
-    amp = fourier.amplitudes(C)
-    live = np.all(np.isfinite(C), axis=1) & np.any(amp > 0.0, axis=1) if H else \
-        np.zeros(m, bool)
-    out[~np.all(np.isfinite(C), axis=1)] = math.nan
-    if not live.any():
-        return out
-    C, amp = C[live], amp[live]
-    n = 8 * (2 * H + 1)
-    h = 2.0 * np.pi / n
-    D = fourier.derivative(H)
-    dC = C @ D.T
-    x, g = fourier.sample(C, n), fourier.sample(dC, n)
-    k = np.arange(1, H + 1)
-    scale = np.abs(C[:, 0]) + amp.sum(axis=1)
-    level = x.max(axis=1) - (amp @ (k * k)) * h * h / 8.0 - 1e-14 * scale
-    xn, gn = np.roll(x, -1, axis=1), np.roll(g, -1, axis=1)
-    rows, cells = np.nonzero((g > 0.0) & (gn <= 0.0) & (np.maximum(x, xn) >= level[:, None]))
-    best = fourier.series_at(C, np.argmax(x, axis=1) * h)  # the safeguard: never below it
-    if rows.size:
-        lo, hi = cells * h, (cells + 1) * h
-        t = fourier.bracketed_roots(dC[rows], np.zeros(rows.size), lo, hi,
-                                    fourier.series_at(dC[rows], lo))
-        np.maximum.at(best, rows, fourier.series_at(C[rows], t))
-    out[live] = best
+    finite = np.all(np.isfinite(C), axis=1)
+    out = np.where(finite, C[:, 0], math.nan)
+    live = finite & np.any(fourier.amplitudes(C) > 0.0, axis=1) if C.shape[1] > 1 else \
+        np.zeros(C.shape[0], bool)
+    if live.any():
+        rows, values, _, best, _ = _candidate_maxima(C[live])
+        np.maximum.at(best, rows, values)
+        out[live] = best
     return out
 
 
