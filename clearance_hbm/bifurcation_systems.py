@@ -32,11 +32,13 @@ enters affinely, p(mu) = p_base + (mu - mu_base) dp.
   lambda = i theta on the imaginary axis (a complex pair of multipliers on the unit circle),
   with a complex bordering; theta is an extra unknown and g gives two real equations.
 
-Exact Jacobians. The rows of R come from the residual's own Functions (R, dR/da, dR/dw;
-dR/dp dp = CasADi's forward derivative along dp). The row of g needs the second-derivative term
-w' (dA/dz) v for every unknown z: it is CasADi's reverse-mode gradient of the scalar bilinear
-form u' A(a, w, p) v at fixed vectors u, v (one sweep for all of a, w and p), built from the MX
-expression of A. For the exact clearance, A contains the hand-written derivative of the
+Exact Jacobians. The rows of R come from the residual's own Function (R, dR/da, dR/dw and
+dR/dp dp, CasADi's forward derivative along dp, in one call). The row of g needs the
+second-derivative term w' (dA/dz) v for every unknown z: for the fold and the period doubling
+it is one CasADi forward derivative of the residual's Jacobian along v, contracted with w (the
+symmetry of second derivatives, :func:`_second_function`), and two scalar forward derivatives
+along w and dp; for Neimark-Sacker CasADi's derivative of [Re, Im] of the complex form. For
+the exact clearance, A contains the hand-written derivative of the
 kink-corrected AFT map (:func:`formulation.aft.harmonic_map`); CasADi differentiates that
 expression as written, so the result is the exact derivative of the A that the residual uses --
 where it is defined. A is continuous, but its derivative jumps where a transition crossing
@@ -72,7 +74,7 @@ from continuation.newton import newton
 from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
-from formulation.residual import HarmonicBalance, HBSettings, build_residual
+from formulation.residual import HBSettings, buffered, build_residual
 
 
 # -- CasADi Functions, one set per structure --------------------------------------------------
@@ -87,44 +89,46 @@ def _key(kind: str, model: Model, *settings: HBSettings) -> tuple:
     return (kind, model.structure_key(), model.ndof, tuple(model.parameters())) + settings
 
 
-def _mu_direction(hb: HarmonicBalance) -> ca.Function:
-    """(a, w, p, dp) -> dR/dp dp, CasADi's forward derivative of R along dp (one direction,
-    not the whole dR/dp)."""
-    a, w, p, _, _, _ = hb._sensitivity_terms
-    dp = ca.MX.sym("dp", p.shape[0])
-    R = hb._expression(hb._equations, a, w, 1.0, jacobians=False)[0]
-    return ca.Function("R_mu", [a, w, p, dp], [ca.jtimes(R, p, dp)],
-                       ["a", "w", "p", "dp"], ["R_mu"])
+def _second_function(x: ca.MX, w: ca.MX, p: ca.MX, J: ca.MX, dp: np.ndarray,
+                     name: str) -> ca.Function:
+    """(x, w, p, u, v) -> [d_x; d_w; d_mu], one dense column: the derivatives of the bilinear
+    form u' J(x, w, p) v in x (a vector), in w, and in p along the fixed direction ``dp``, for
+    J = dR/dx the Jacobian of a residual R(x, w, p).
+
+    Forward mode, by the symmetry of second derivatives: d/dx_k (u' J v) = sum_ij u_i
+    d2R_i/dx_j dx_k v_j = [d/de J(x + e v)]' u, one forward derivative of J along v, where the
+    gradient of the form is a reverse sweep through J's graph (measured at H = 12, N = 256,
+    Case 2: 0.31 ms along a load amplitude and 0.62 ms along alpha, against 1.45 ms for the
+    reverse sweep; the kink terms of formulation.aft make J's graph long). The
+    symmetry holds because J is the exact derivative of R (the hand-written kink-correction
+    Jacobian included; tests compare it with differences of J). ``dp`` is a constant of the
+    Function: CasADi then drops every path that does not depend on that parameter (a load
+    amplitude leaves J alone, and its term is structurally zero)."""
+    u = ca.MX.sym("u", J.shape[0])
+    v = ca.MX.sym("v", J.shape[1])
+    phi = ca.dot(u, ca.mtimes(J, v))
+    d_x = ca.jtimes(ca.mtimes(J.T, u), x, v)
+    d_w = ca.jtimes(phi, w, ca.DM(1.0))
+    d_mu = ca.jtimes(phi, p, ca.sparsify(ca.DM(np.asarray(dp, dtype=float))))
+    return ca.Function(name, [x, w, p, u, v], [ca.densify(ca.vertcat(d_x, d_w, d_mu))],
+                       ["x", "w", "p", "u", "v"], ["d_x_w_mu"])
 
 
-def _bilinear_gradient(a: ca.MX, w: ca.MX, p: ca.MX, A: ca.MX, name: str) -> ca.Function:
-    """(a, w, p, u, v) -> gradients in a, w, p of the bilinear form u' A(a, w, p) v.
-
-    Reverse mode: the gradient of a scalar costs one sweep whatever the number of unknowns,
-    where jacobian(A v, a) costs one direction per coefficient (measured 7.3 ms against
-    3.0 ms for the fold at H = 12, N = 256, sdof); u' (dA/dz) v is all that g_z needs."""
-    u = ca.MX.sym("u", A.shape[0])
-    v = ca.MX.sym("v", A.shape[1])
-    phi = ca.dot(u, ca.mtimes(A, v))
-    return ca.Function(name, [a, w, p, u, v],
-                       [ca.gradient(phi, a), ca.gradient(phi, w), ca.gradient(phi, p)],
-                       ["a", "w", "p", "u", "v"], ["d_a", "d_w", "d_p"])
-
-
-def fold_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
-    """Functions of :class:`FoldSystem` (cached per structure): ``R_mu`` and ``second``,
-    (a, w, p, u, v) -> the gradients of u' dR/da v in a, w and p (unscaled)."""
-    key = _key("fold", model, settings)
+def fold_functions(model: Model, settings: HBSettings, dp: Sequence[float]
+                   ) -> dict[str, ca.Function]:
+    """Functions of :class:`FoldSystem` (cached per structure and direction dp): ``second``,
+    (a, w, p, u, v) -> the derivatives of u' dR/da v in a, w and along dp (unscaled), one
+    column (:func:`_second_function`)."""
+    dp = np.asarray(dp, dtype=float)
+    key = _key("fold", model, settings) + (dp.tobytes(),)
     if key not in _FUNCTIONS:
         t0 = time.perf_counter()
         hb = build_residual(model, settings)
         a, w, p, _, _, _ = hb._sensitivity_terms
         # a fresh expression of dR/da (not the lam-call in hb.RJ): the same graph, one level
-        # of Function calls less to differentiate through (1.4 ms against 2.4 ms per gradient
-        # at H = 12, N = 256)
+        # of Function calls less to differentiate through
         J_a = hb._expression(hb._equations, a, w, 1.0)[1]
-        _FUNCTIONS[key] = {"R_mu": _mu_direction(hb),
-                           "second": _bilinear_gradient(a, w, p, J_a, "fold_second")}
+        _FUNCTIONS[key] = {"second": _second_function(a, w, p, J_a, dp, "fold_second")}
         BUILD_TIMES[key] = time.perf_counter() - t0
     return _FUNCTIONS[key]
 
@@ -165,12 +169,17 @@ def even_indices(ndof: int, harmonics2: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-def period_doubling_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
-    """Functions of :class:`PeriodDoublingSystem` (cached per structure), all of the period-q
-    coefficients a: ``odd`` (a, w, p) -> the odd block of dR2/da2 at (E a, w, p), unscaled;
-    ``second`` (a, w, p, u, v) -> gradients of u' odd(a, w, p) v in a, w, p."""
+def period_doubling_functions(model: Model, settings: HBSettings, dp: Sequence[float]
+                              ) -> dict[str, ca.Function]:
+    """Functions of :class:`PeriodDoublingSystem` (cached per structure and direction dp):
+    ``odd`` (a, w, p) -> the odd block of dR2/da2 at (E a, w, p), unscaled, of the period-q
+    coefficients a; ``second`` (x2, w, p, u2, v2) -> the derivatives of u2' dR2/dx2 v2 in the
+    doubled coefficients x2, in w and along dp (:func:`_second_function`): with u2, v2 the odd
+    vectors u, v put in their places and x2 = E a, the derivative in a of u' odd(a) v is
+    E' d_x2."""
     st2 = doubled_settings(settings)
-    key = _key("period_doubling", model, settings, st2)
+    dp = np.asarray(dp, dtype=float)
+    key = _key("period_doubling", model, settings, st2) + (dp.tobytes(),)
     if key not in _FUNCTIONS:
         t0 = time.perf_counter()
         hb, hb2 = build_residual(model, settings), build_residual(model, st2)
@@ -179,12 +188,12 @@ def period_doubling_functions(model: Model, settings: HBSettings) -> dict[str, c
         E = ca.sparsify(ca.DM(embedding_matrix(model.ndof, settings.harmonics)))
         J2 = hb2._expression(hb2._equations, ca.mtimes(E, a), w, 1.0)[1]
         odd = [int(i) for i in odd_indices(model.ndof, st2.harmonics)]
-        A = J2[odd, odd]
+        x2 = ca.MX.sym("x2", hb2.nvar)
+        J2x = hb2._expression(hb2._equations, x2, w, 1.0)[1]
         _FUNCTIONS[key] = {
-            "odd": ca.Function("pd_odd_block", [a, w, p], [ca.densify(A)], ["a", "w", "p"],
-                               ["A"]),
-            "second": _bilinear_gradient(a, w, p, A, "pd_second"),
-            "R_mu": fold_functions(model, settings)["R_mu"],
+            "odd": ca.Function("pd_odd_block", [a, w, p], [ca.densify(J2[odd, odd])],
+                               ["a", "w", "p"], ["A"]),
+            "second": _second_function(x2, w, p, J2x, dp, "pd_second"),
         }
         BUILD_TIMES[key] = time.perf_counter() - t0
     return _FUNCTIONS[key]
@@ -234,7 +243,6 @@ def hill_pencil_functions(model: Model, settings: HBSettings) -> dict[str, ca.Fu
                                   [ca.jacobian(phi, a), ca.jacobian(phi, w),
                                    ca.jacobian(phi, p)],
                                   ["a", "w", "p", "theta", "U", "V"], ["d_a", "d_w", "d_p"]),
-            "R_mu": fold_functions(model, settings)["R_mu"],
         }
         BUILD_TIMES[key] = time.perf_counter() - t0
     return _FUNCTIONS[key]
@@ -318,6 +326,7 @@ class BifurcationSystem:
         self.start_singularity = float("nan")
         self._last: tuple[bytes, BorderedSolution] | None = None
         self.evaluations = 0
+        self._rows = buffered(hb.RJ_direction_dense(dp_vec))
 
     # -- sizes and parameters ----------------------------------------------------------------
     @property
@@ -361,16 +370,10 @@ class BifurcationSystem:
     def _residual_rows(self, a: np.ndarray, w: float, p: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """R / s, its Jacobian rows [dR/da, dR/dw, dR/dp dp] / s, and dR/da (unscaled)."""
-        r, J_a, J_w = self.hb.RJ(a, w, p)
-        J_a = J_a.full()
-        R_mu = self._functions["R_mu"](a, w, p, self.dp).full().ravel()
-        J = np.empty((self.nvar, self.size + 1))
-        J[:, :self.nvar] = J_a / self.s
-        J[:, self.nvar] = J_w.full().ravel() / self.s
-        J[:, self.nvar + 1] = R_mu / self.s
-        if self.extra_unknowns:
-            J[:, self.nvar + 2:] = 0.0  # R does not depend on the extra unknowns
-        return r.full().ravel() / self.s, J, J_a
+        out = self._rows(a, w, p)  # [R, dR/da, dR/dw, dR/dp dp], a buffer
+        J = np.zeros((self.nvar, self.size + 1))  # R does not depend on the extra unknowns
+        J[:, :self.nvar + 2] = out[:, 1:] / self.s
+        return out[:, 0] / self.s, J, out[:, 1:self.nvar + 1].copy()
 
     def start(self, a: np.ndarray, w: float, mu: float | None = None) -> np.ndarray:
         """y0 = [a, w, mu] at a located special point (mu defaults to mu_base), and initial
@@ -470,19 +473,19 @@ class FoldSystem(BifurcationSystem):
                  parameter: str | None = None, dp: Sequence[float] | None = None,
                  mu_base: float | None = None) -> None:
         super().__init__(model, settings, parameter, dp, mu_base)
-        self._functions = fold_functions(model, settings)
+        self._second = buffered(fold_functions(model, settings, self.dp)["second"])
 
     def matrix(self, y: np.ndarray) -> np.ndarray:
         a, w, mu = self.split(y)
         return self.hb.RJ(a, w, self.p(mu))[1].full() / self.s
 
     def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
-                    ) -> tuple[np.ndarray, float, np.ndarray]:
-        """u' (dA/dz) v for z = a (vector), w, p (vector), A = dR/da unscaled: the
+                    ) -> tuple[np.ndarray, float, float]:
+        """u' (dA/dz) v for z = a (vector), w and mu (along dp), A = dR/da unscaled: the
         second-derivative term, exposed for the tests."""
         a, w, mu = self.split(y)
-        da, dw, dp = self._functions["second"](a, w, self.p(mu), u, v)
-        return da.full().ravel(), float(dw), dp.full().ravel()
+        out = self._second(a, w, self.p(mu), u, v).ravel()
+        return out[:self.nvar].copy(), float(out[self.nvar]), float(out[self.nvar + 1])
 
     def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.evaluations += 1
@@ -490,10 +493,8 @@ class FoldSystem(BifurcationSystem):
         p = self.p(mu)
         r, J, J_a = self._residual_rows(a, w, p)
         sol = self._borders_solution(y, J_a / self.s)
-        da, dw, dpp = self._functions["second"](a, w, p, sol.w, sol.v)
-        G = np.append(r, sol.g)
-        row = np.concatenate([da.full().ravel(), [float(dw), float(dpp.full().ravel() @ self.dp)]])
-        return G, np.vstack([J, -row / self.s])
+        row = self._second(a, w, p, sol.w, sol.v).ravel()  # [d_a, d_w, d_mu]
+        return np.append(r, sol.g), np.vstack([J, -row / self.s])
 
     def _critical_multiplier(self, f: FloquetResult) -> complex:
         return complex(f.multipliers[int(np.argmin(np.abs(f.multipliers - 1.0)))])
@@ -515,29 +516,35 @@ class PeriodDoublingSystem(BifurcationSystem):
                  mu_base: float | None = None) -> None:
         super().__init__(model, settings, parameter, dp, mu_base)
         self.settings2 = doubled_settings(settings)
-        self._functions = period_doubling_functions(model, settings)
+        functions = period_doubling_functions(model, settings, self.dp)
+        self._odd_block = buffered(functions["odd"])
+        self._second = buffered(functions["second"])
+        self._E = embedding_matrix(model.ndof, settings.harmonics)
+        self._odd = odd_indices(model.ndof, self.settings2.harmonics)
 
     def matrix(self, y: np.ndarray) -> np.ndarray:
         a, w, mu = self.split(y)
-        return self._functions["odd"](a, w, self.p(mu)).full() / self.s
+        return self._odd_block(a, w, self.p(mu)) / self.s  # a copy of the buffer
 
     def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
-                    ) -> tuple[np.ndarray, float, np.ndarray]:
-        """u' (dA/dz) v for z = a (period-q coefficients), w, p; A the unscaled odd block."""
+                    ) -> tuple[np.ndarray, float, float]:
+        """u' (dA/dz) v for z = a (period-q coefficients), w and mu (along dp); A the unscaled
+        odd block."""
         a, w, mu = self.split(y)
-        da, dw, dp = self._functions["second"](a, w, self.p(mu), u, v)
-        return da.full().ravel(), float(dw), dp.full().ravel()
+        n2 = self._E.shape[0]
+        u2, v2 = np.zeros(n2), np.zeros(n2)
+        u2[self._odd], v2[self._odd] = u, v
+        out = self._second(self._E @ a, w, self.p(mu), u2, v2).ravel()
+        return self._E.T @ out[:n2], float(out[n2]), float(out[n2 + 1])
 
     def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.evaluations += 1
         a, w, mu = self.split(y)
-        p = self.p(mu)
-        r, J, _ = self._residual_rows(a, w, p)
+        r, J, _ = self._residual_rows(a, w, self.p(mu))
         sol = self._borders_solution(y)
-        da, dw, dpp = self._functions["second"](a, w, p, sol.w, sol.v)
-        G = np.append(r, sol.g)
-        row = np.concatenate([da.full().ravel(), [float(dw), float(dpp.full().ravel() @ self.dp)]])
-        return G, np.vstack([J, -row / self.s])
+        d_a, d_w, d_mu = self.second_term(y, sol.w, sol.v)
+        row = np.concatenate([d_a, [d_w, d_mu]])
+        return np.append(r, sol.g), np.vstack([J, -row / self.s])
 
     def critical_direction(self, y: np.ndarray) -> np.ndarray:
         """The critical perturbation as coefficients (ndof, 4H+1) in harmonics of w/(2q) (odd

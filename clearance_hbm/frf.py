@@ -190,12 +190,13 @@ class _Tracer:
                 return out[:, 0], out[:, 1:]
             name = "omega [rad/s]"  # messages say the unit: summaries show Omega beside them
         else:
-            RJd, lens, w = buffered(hb.RJ_direction_dense), self.lens, float(problem.omega)
-            dp = lens.direction(p.size)
+            lens, w = self.lens, float(problem.omega)
+            RJd = buffered(hb.RJ_direction_dense(lens.direction(p.size)))
+            columns = np.r_[1:nvar + 1, nvar + 2]  # dR/da and dR/dp dp (w is fixed)
 
             def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                out = RJd(y[:nvar], w, lens.parameters(p, y[nvar]), dp) / s  # a copy
-                return out[:, 0], out[:, 1:]
+                out = RJd(y[:nvar], w, lens.parameters(p, y[nvar]))
+                return out[:, 0] / s, out[:, columns] / s
             name = lens.name
 
         scale = np.append(np.repeat(xscale, settings.size), value_scale)

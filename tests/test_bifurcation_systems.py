@@ -118,17 +118,17 @@ def test_bordered_rejects_borders_orthogonal_to_the_null_space():
 
 
 # -- second-derivative term against differences of the analytic Jacobian ---------------------
-def _second_term_check(model, rng, amplitude, omega):
+def _second_term_check(model, rng, amplitude, omega, parameters):
     """u' d(dR/da v)/dz for all z from the fold Functions against central differences of
     hb.RJ's dR/da (the residual's own analytic Jacobian: hand-written kink-correction derivative
-    for the exact law); every coefficient, w, and every parameter direction."""
+    for the exact law); every coefficient, w, and the direction of each parameter named (a
+    system per direction: it is a constant of the system's Functions)."""
     hb = build_residual(model, SETTINGS)
-    system = FoldSystem(model, SETTINGS, dp=np.eye(len(hb.parameter_names))[0])
+    names = list(hb.parameter_names)
     a = synthetic_coefficients(model.ndof, SETTINGS.harmonics, rng, amplitude)
     p = hb.parameter_vector(model)
     u, v = rng.standard_normal(hb.nvar), rng.standard_normal(hb.nvar)
     y = np.concatenate([a, [omega, 0.0]])
-    d_a, d_w, d_p = system.second_term(y, u, v)
 
     def form(aa, ww, pp):
         return u @ hb.RJ(aa, ww, pp)[1].full() @ v
@@ -137,32 +137,40 @@ def _second_term_check(model, rng, amplitude, omega):
     fd_a = np.array([(form(a + h * e, omega, p) - form(a - h * e, omega, p)) / (2 * h)
                      for e in np.eye(hb.nvar)])
     fd_w = (form(a, omega + 1e-6, p) - form(a, omega - 1e-6, p)) / 2e-6
-    hp = 1e-6 * np.maximum(np.abs(p), 1e-2)
-    fd_p = np.array([(form(a, omega, p + hj * e) - form(a, omega, p - hj * e)) / (2 * hj)
-                     for hj, e in zip(hp, np.eye(p.size))])
-    # the a-part is the kink correction's derivative alone (the slope term of Eq. 20 is
-    # piecewise constant in a)
-    assert relative_error(d_a, fd_a) < 1e-5, relative_error(d_a, fd_a)
-    assert abs(d_w - fd_w) < 1e-6 * max(1.0, abs(d_w))
-    assert relative_error(d_p, fd_p) < 1e-6, relative_error(d_p, fd_p)
+    for name in parameters:
+        e = np.eye(p.size)[names.index(name)]
+        d_a, d_w, d_mu = FoldSystem(model, SETTINGS, dp=e).second_term(y, u, v)
+        # the a-part is the kink correction's derivative alone (the slope term of Eq. 20 is
+        # piecewise constant in a)
+        assert relative_error(d_a, fd_a) < 1e-5, relative_error(d_a, fd_a)
+        assert abs(d_w - fd_w) < 1e-6 * max(1.0, abs(d_w))
+        hj = 1e-6 * max(abs(p @ e), 1e-2)
+        fd_mu = (form(a, omega, p + hj * e) - form(a, omega, p - hj * e)) / (2 * hj)
+        assert abs(d_mu - fd_mu) < 1e-6 * max(1.0, abs(fd_mu)), (name, d_mu, fd_mu)
 
 
 def test_fold_second_term_sdof_matches_differences_of_analytic_jacobian():
-    _second_term_check(cases.get_case("fig14"), np.random.default_rng(11), 0.4, 0.7)
+    _second_term_check(cases.get_case("fig14"), np.random.default_rng(11), 0.4, 0.7,
+                       ("alpha", "b", "K", "Tp"))
 
 
 def test_fold_second_term_chain_matches_differences_of_analytic_jacobian():
-    _second_term_check(_chain(), np.random.default_rng(12), 0.3, 0.8)
+    _second_term_check(_chain(), np.random.default_rng(12), 0.3, 0.8,
+                       ("hub", "clutch_damping.c", "clutch.K", "clutch.alpha", "backlash.b",
+                        "engine.Tp"))
 
 
 def test_functions_cached_per_structure_not_per_instance():
     m1 = cases.get_case("fig14")
     m2 = m1.with_parameters(alpha=0.3, b=0.2)
     assert m1 is not m2
-    assert fold_functions(m1, SETTINGS) is fold_functions(m2, SETTINGS)
-    assert period_doubling_functions(m1, SETTINGS) is period_doubling_functions(m2, SETTINGS)
+    dp = np.eye(len(m1.parameters()))[0]
+    assert fold_functions(m1, SETTINGS, dp) is fold_functions(m2, SETTINGS, dp)
+    assert period_doubling_functions(m1, SETTINGS, dp) is \
+        period_doubling_functions(m2, SETTINGS, dp)
     other = HBSettings(harmonics=10, samples=256)
-    assert fold_functions(m1, other) is not fold_functions(m1, SETTINGS)
+    assert fold_functions(m1, other, dp) is not fold_functions(m1, SETTINGS, dp)
+    assert fold_functions(m1, SETTINGS, 2 * dp) is not fold_functions(m1, SETTINGS, dp)
 
 
 # -- fold ----------------------------------------------------------------------------------------
@@ -368,7 +376,7 @@ def test_period_doubling_second_term_matches_differences_of_doubled_jacobian():
     fd_alpha = (form(a, w, p + 1e-6 * e) - form(a, w, p - 1e-6 * e)) / 2e-6
     assert relative_error(d_a, fd_a) < 1e-5, relative_error(d_a, fd_a)
     assert abs(d_w - fd_w) < 1e-6 * max(1.0, abs(d_w))
-    assert abs(d_p[ia] - fd_alpha) < 1e-6 * max(1.0, abs(fd_alpha))
+    assert abs(d_p - fd_alpha) < 1e-6 * max(1.0, abs(fd_alpha))
 
 
 def test_period_doubling_jacobian_matches_finite_differences(fig12_doublings):
