@@ -5,8 +5,9 @@ Prints, all measured in this one run (machine-dependent; compare the ratios):
   1. the fold locus of Case 2's primary resonance in F_p (0.005-0.03, Omega 0.6-1.0) and the
      period-doubling locus of Fig. 12's case in alpha (0-0.25, Omega 1.0-2.6): points, the
      locus's own time (after the frequency response that finds its start points) and the time
-     of one frequency response of the same case over the same range; the issue asks that a
-     100-point locus cost no more than 3 frequency responses;
+     of one frequency response of the same case over the same range, REPEAT times alternately;
+     the issue asks that a 100-point locus cost no more than 3 frequency responses (min and
+     median of the per-run ratios);
   2. with --baseline DIR (a checkout of the previous main, e.g. ``git worktree add /tmp/prev
      31127c3``): the default frf (stability, switching) on the Fig. 14 case (Omega 0.2-1.5) and
      Case 2 (0.2-1.6), each run REPEAT times alternately by this tree and by DIR in fresh
@@ -45,24 +46,27 @@ print(json.dumps({"seconds": t, "points": sum(len(b) for b in r.branches),
 """
 
 
-def loci() -> None:
+def loci(repeat: int) -> None:
     for label, model, kind, name, rng, w in (
             ("Case 2 folds in Fp", cases.case2(), "fold", "Fp", (0.005, 0.03), (0.6, 1.0)),
             ("Fig. 12 doublings in alpha", cases.get_case("fig12"), "period-doubling", "alpha",
              (0.0, 0.25), (1.0, 2.6))):
         frequency_response(model, w[0], w[0] + 0.05)  # builds, outside the timing
         locus(model, kind, name, *rng, *w)
-        t = time.perf_counter()
-        frequency_response(model, *w)
-        t_frf = time.perf_counter() - t
-        t = time.perf_counter()
-        r = locus(model, kind, name, *rng, *w)
-        t_all = time.perf_counter() - t
-        t_locus = t_all - t_frf  # the locus's own part (its frf is the same run as above)
-        n = sum(len(lc.points) for lc in r.loci)
-        print(f"{label}: {n} locus points in {t_locus:.2f} s after its frequency response; "
-              f"one frequency response {t_frf:.2f} s; locus / frf = {t_locus / t_frf:.2f} "
-              f"(per 100 points: {100 * t_locus / n / t_frf:.2f} frequency responses)")
+        ratios, n = [], 0
+        for _ in range(repeat):  # alternating, so that a drift of the machine hits both
+            t = time.perf_counter()
+            frequency_response(model, *w)
+            t_frf = time.perf_counter() - t
+            t = time.perf_counter()
+            r = locus(model, kind, name, *rng, *w)
+            t_locus = time.perf_counter() - t - t_frf  # the locus's own part (same frf)
+            n = sum(len(lc.points) for lc in r.loci)
+            ratios.append(100 * t_locus / n / t_frf)
+            print(f"  {label}: {n} locus points in {t_locus:.2f} s after its frequency "
+                  f"response; one frequency response {t_frf:.2f} s")
+        print(f"{label}: per 100 locus points {min(ratios):.2f} (min) / "
+              f"{statistics.median(ratios):.2f} (median) frequency responses")
 
 
 def against(baseline: str, repeat: int) -> None:
@@ -90,7 +94,7 @@ def main() -> None:
     ap.add_argument("--baseline", default=None, help="checkout of the previous main")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    loci()
+    loci(args.repeat)
     if args.baseline:
         against(args.baseline, args.repeat)
 
