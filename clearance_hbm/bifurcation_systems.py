@@ -199,16 +199,23 @@ def period_doubling_functions(model: Model, settings: HBSettings, dp: Sequence[f
     return _FUNCTIONS[key]
 
 
-def hill_pencil_functions(model: Model, settings: HBSettings) -> dict[str, ca.Function]:
-    """Functions of :class:`NeimarkSackerSystem` (cached per structure): ``hill`` (a, w, p) ->
-    Delta0, Delta1, Delta2 (Eq. 27), and ``second`` (a, w, p, theta, U, V) -> gradients in a, w,
-    p of [Re, Im] of w^H P(i theta) v for U = [Re w, Im w], V = [Re v, Im v].
+def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float]
+                          ) -> dict[str, ca.Function]:
+    """Functions of :class:`NeimarkSackerSystem` (cached per structure and direction dp):
+    ``hill`` (a, w, p) -> Delta0, Delta1, Delta2 (Eq. 27), and ``second`` (a, w, p, theta, U,
+    V) -> the derivatives of [Re, Im] of w^H P(i theta) v for U = [Re w, Im w], V = [Re v,
+    Im v] in a, in w and along dp: one dense (nvar + 2) x 2 matrix, a column each for Re and
+    Im.
 
     Delta1 = 2 nu M kron Xi + C kron I and Delta2 = M kron I are written out here (the
     lambda- and lambda^2-coefficients of the residual with nu Xi replaced by nu Xi + lambda I,
     as in HarmonicBalance.hill, which the tests compare them with), so that their derivatives
-    in w and p are plain products instead of derivatives of derivatives."""
-    key = _key("neimark_sacker", model, settings)
+    in w and p are plain products instead of derivatives of derivatives. Only Delta0 = dR/da
+    depends on a: its part is two forward derivatives of Delta0, along Re v and Im v,
+    contracted with Re w and Im w (the symmetry of second derivatives, as in
+    :func:`_second_function`)."""
+    dp = np.asarray(dp, dtype=float)
+    key = _key("neimark_sacker", model, settings) + (dp.tobytes(),)
     if key not in _FUNCTIONS:
         t0 = time.perf_counter()
         hb = build_residual(model, settings)
@@ -233,16 +240,21 @@ def hill_pencil_functions(model: Model, settings: HBSettings) -> dict[str, ca.Fu
         # w^H (Q + i T) v with w = wr + i wi, v = vr + i vi
         re = form(wr, Q, vr) + form(wi, Q, vi) - form(wr, T, vi) + form(wi, T, vr)
         im = form(wr, Q, vi) - form(wi, Q, vr) + form(wr, T, vr) + form(wi, T, vi)
-        phi = ca.vertcat(re, im)
+        phi = ca.horzcat(re, im)
+        # d/da of x' D0 y = [d/de D0(a + e y)]' x
+        Dr, Di = (ca.reshape(ca.jtimes(ca.vec(D0), a, y), n, n) for y in (vr, vi))
+        d_re = ca.mtimes(Dr.T, wr) + ca.mtimes(Di.T, wi)
+        d_im = ca.mtimes(Di.T, wr) - ca.mtimes(Dr.T, wi)
+        d_w = ca.jtimes(phi, w, ca.DM(1.0))
+        d_mu = ca.jtimes(phi, p, ca.sparsify(ca.DM(dp)))
+        second = ca.densify(ca.vertcat(ca.horzcat(d_re, d_im), d_w, d_mu))
         _FUNCTIONS[key] = {
             "hill": ca.Function("hill_pencil", [a, w, p], [D0, ca.densify(D1), ca.densify(D2)],
                                 ["a", "w", "p"], ["Delta0", "Delta1", "Delta2"]),
             "linear": ca.Function("hill_pencil_linear", [w, p], [ca.densify(D1), ca.densify(D2)],
                                   ["w", "p"], ["Delta1", "Delta2"]),
-            "second": ca.Function("ns_second", [a, w, p, theta, U, V],
-                                  [ca.jacobian(phi, a), ca.jacobian(phi, w),
-                                   ca.jacobian(phi, p)],
-                                  ["a", "w", "p", "theta", "U", "V"], ["d_a", "d_w", "d_p"]),
+            "second": ca.Function("ns_second", [a, w, p, theta, U, V], [second],
+                                  ["a", "w", "p", "theta", "U", "V"], ["d_a_w_mu"]),
         }
         BUILD_TIMES[key] = time.perf_counter() - t0
     return _FUNCTIONS[key]
@@ -588,7 +600,8 @@ class NeimarkSackerSystem(BifurcationSystem):
         if model.ndof < 2:
             raise InputError("a Neimark-Sacker point needs ndof >= 2 (one DOF has a single "
                              "pair of multipliers whose product is exp(-C/I T) < 1)")
-        self._functions = hill_pencil_functions(model, settings)
+        self._functions = hill_pencil_functions(model, settings, self.dp)
+        self._second = buffered(self._functions["second"])
 
     def theta(self, y: np.ndarray) -> float:
         return float(np.asarray(y, float)[self.nvar + 2])
@@ -624,13 +637,13 @@ class NeimarkSackerSystem(BifurcationSystem):
 
     def second_term(self, y: np.ndarray, u: np.ndarray, v: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """[Re, Im] of u^H (dP(i theta)/dz) v for z = a, w, p (unscaled), shapes (2, nvar),
-        (2,), (2, n_p); u, v complex."""
+        """[Re, Im] of u^H (dP(i theta)/dz) v for z = a, w and mu (along dp), unscaled, shapes
+        (2, nvar), (2,), (2,); u, v complex."""
         a, w, mu = self.split(y)
-        U = np.column_stack([u.real, u.imag])
-        V = np.column_stack([v.real, v.imag])
-        da, dw, dp = self._functions["second"](a, w, self.p(mu), self.theta(y), U, V)
-        return da.full(), dw.full().ravel(), dp.full()
+        U = np.concatenate([u.real, u.imag])  # [Re, Im] columns, stored column by column
+        V = np.concatenate([v.real, v.imag])
+        out = self._second(a, w, self.p(mu), self.theta(y), U, V)  # (nvar + 2) x 2, a buffer
+        return out[:self.nvar].T.copy(), out[self.nvar].copy(), out[self.nvar + 1].copy()
 
     def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.evaluations += 1
@@ -642,13 +655,13 @@ class NeimarkSackerSystem(BifurcationSystem):
         D1, D2 = (m.full() for m in self._functions["linear"](w, p))
         P = J_a - th**2 * D2 + 1j * th * D1
         sol = self._borders_solution(y, P / self.s)
-        da, dw, dpp = self.second_term(y, sol.w, sol.v)
+        da, dw, dmu = self.second_term(y, sol.w, sol.v)
         # d/dz [w^H P v] for real z; g_z = minus that / s
         d_theta = np.vdot(sol.w, (-2.0 * th * D2 + 1j * D1) @ sol.v)
         rows = np.zeros((2, self.size + 1))
         rows[:, :self.nvar] = da
         rows[:, self.nvar] = dw
-        rows[:, self.nvar + 1] = dpp @ self.dp
+        rows[:, self.nvar + 1] = dmu
         rows[:, self.nvar + 2] = [d_theta.real, d_theta.imag]
         G = np.concatenate([r, [sol.g.real, sol.g.imag]])
         return G, np.vstack([J, -rows / self.s])
