@@ -456,7 +456,8 @@ def test_hill_pencil_matrices_match_residual_hill():
     hb = build_residual(model, SETTINGS)
     a = synthetic_coefficients(model.ndof, SETTINGS.harmonics, np.random.default_rng(13), 0.3)
     p = hb.parameter_vector(model)
-    mine = [x.full() for x in hill_pencil_functions(model, SETTINGS, np.zeros(p.size))["hill"](a, 0.83, p)]
+    pencil = hill_pencil_functions(model, SETTINGS, np.zeros(p.size))["hill"]
+    mine = [x.full() for x in pencil(a, 0.83, p)]
     ref = [x.full() for x in hb.hill(a, 0.83, p)]
     for m_, r_ in zip(mine, ref):
         assert np.abs(m_ - r_).max() <= 1e-13 * np.abs(r_).max()
