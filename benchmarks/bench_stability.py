@@ -38,6 +38,7 @@ HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 RUN = r"""
 import json, sys, time
+import numpy as np
 sys.path.insert(0, "benchmarks")
 from formulation import cases
 from formulation.residual import HBSettings
@@ -72,8 +73,11 @@ out = {"seconds": t, "points": points, "branches": [len(b) for b in r.branches],
        "unconfirmed": sum(b.unconfirmed for b in r.branches),
        "special": [(s.kind, s.branch, s.omega / w) for s in r.special_points]}
 if opts.get("per_point"):
-    out["per_point"] = [[(p.omega / w, float(abs(p.multipliers).max()), bool(p.stable))
-                         for p in b.points] for b in r.branches]
+    def amplitudes(c):  # per harmonic, unchanged by a shift in time (a switched branch's
+        return [float(x) for x in np.hypot(c[:, 1::2], c[:, 2::2]).ravel()] + \
+            [float(x) for x in c[:, 0]]  # copy half a period on is the same orbit)
+    out["per_point"] = [[(p.omega / w, float(abs(p.multipliers).max()), bool(p.stable),
+                          amplitudes(p.coefficients)) for p in b.points] for b in r.branches]
 print(json.dumps(out))
 """
 
@@ -126,27 +130,62 @@ def same_special(a: dict, b: dict) -> str:
     return f"{len(sa)} special points of the same kinds, largest Omega difference {d:.2g}"
 
 
+def matched(x: list, y: list) -> tuple[int, int, float, float]:
+    """Verdicts of branch ``y`` (this tree) against branch ``x`` (the baseline) where their
+    points differ (a special point located a little differently starts a switched branch a
+    little differently): every point of y is put on the nearest segment of x in (Omega,
+    harmonic amplitudes / their largest), and counted where both ends of that segment have the
+    same verdict and | |mu| - 1 | > 0.02. Returns (counted, differing, largest distance to x,
+    largest |max|mu| - interpolated|)."""
+    X = np.array([[p[0]] + list(p[3]) for p in x])
+    Y = np.array([[p[0]] + list(p[3]) for p in y])
+    scale = np.r_[1.0, np.full(X.shape[1] - 1, max(float(np.abs(X[:, 1:]).max()), 1e-300))]
+    X, Y = X / scale, Y / scale
+    counted = differ = 0
+    far = dmu = 0.0
+    for q, py in zip(Y, y):
+        d = X[1:] - X[:-1]
+        t = np.clip(np.einsum("ij,ij->i", q - X[:-1], d) / np.maximum(
+            np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+        e = np.linalg.norm(X[:-1] + t[:, None] * d - q, axis=1)
+        j = int(np.argmin(e))
+        far = max(far, float(e[j]))
+        a, b = x[j], x[j + 1]
+        if a[2] == b[2] and min(abs(a[1] - 1.0), abs(b[1] - 1.0)) > 0.02:
+            counted += 1
+            differ += py[2] != a[2]
+            dmu = max(dmu, abs(py[1] - (a[1] + t[j] * (b[1] - a[1]))))
+    return counted, differ, far, dmu
+
+
 def verdicts(base: str, H: int) -> None:
     """Per-point stability verdicts of this tree against the baseline's (its Hill at every
-    point) on Case 2, Fig. 14 and Fig. 12, counted where the baseline's | |mu| - 1 | > 0.02;
-    the points must be the same (the stability does not steer the path)."""
+    point) on Case 2, Fig. 14 and Fig. 12, counted where the baseline's | |mu| - 1 | > 0.02.
+    Branches with the same points are compared point by point (the stability does not steer
+    the path); a branch whose points differ is matched onto the baseline's (:func:`matched`)."""
     for case, lo, hi in (("case2", 0.2, 1.6), ("fig14", 0.2, 1.5), ("fig12", 1.0, 1.9)):
         a = run(base, case, lo, hi, H, 256 * H // 12, per_point=True)
         b = run(HERE, case, lo, hi, H, 256 * H // 12, per_point=True)
-        same_points = [len(x) for x in a["per_point"]] == [len(x) for x in b["per_point"]] \
-            and all(abs(p[0] - q[0]) <= 1e-9 for x, y in zip(a["per_point"], b["per_point"])
-                    for p, q in zip(x, y))
         counted = differ = 0
-        dmu = 0.0
+        dmu = far = 0.0
+        same_branches = moved = 0
         for x, y in zip(a["per_point"], b["per_point"]):
-            for p, q in zip(x, y):
-                dmu = max(dmu, abs(p[1] - q[1]))
-                if abs(p[1] - 1.0) > 0.02:
-                    counted += 1
-                    differ += p[2] != q[2]
-        print(f"  H {H} {case}: same points {same_points}; {same_special(a, b)}; verdict "
-              f"differs at {differ} of {counted} counted points; largest max|mu| difference "
-              f"{dmu:.2g}; {a['seconds']:.2f} s against {b['seconds']:.2f} s", flush=True)
+            if len(x) == len(y) and all(abs(p[0] - q[0]) <= 1e-9 for p, q in zip(x, y)):
+                same_branches += 1
+                for p, q in zip(x, y):
+                    dmu = max(dmu, abs(p[1] - q[1]))
+                    if abs(p[1] - 1.0) > 0.02:
+                        counted += 1
+                        differ += p[2] != q[2]
+            else:
+                moved += 1
+                c, dd, f, m = matched(x, y)
+                counted, differ, far, dmu = counted + c, differ + dd, max(far, f), max(dmu, m)
+        print(f"  H {H} {case}: {len(b['per_point'])} branches ({len(a['per_point'])} in the "
+              f"baseline), {same_branches} with the same points, {moved} matched (largest "
+              f"distance {far:.2g}); {same_special(a, b)}; verdict differs at {differ} of "
+              f"{counted} counted points; largest max|mu| difference {dmu:.2g}; "
+              f"{a['seconds']:.2f} s against {b['seconds']:.2f} s", flush=True)
 
 
 def main() -> None:

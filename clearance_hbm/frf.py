@@ -7,7 +7,9 @@ continuation.floquet; Hill's full eigenproblem only where a cheaper method canno
 verdict, continuation.screen) -> branch results (clearance_hbm.branch).
 
 Special points are found from sign changes between successive points of three test functions and
-then located by regula falsi along the branch (every trial corrected onto it):
+then located by Brent's method along the branch (every trial corrected onto it; a period doubling
+or Neimark-Sacker point on the one Hill exponent that crosses, followed from a bracketing point:
+:meth:`_Tracer.critical_locator`):
 
 - fold: the w-component of the tangent (a turning point of the curve);
 - period doubling: prod_i (mu_i + 1), real because the multipliers come in conjugate pairs; it
@@ -41,10 +43,10 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from continuation.floquet import FloquetResult, floquet
-from continuation.hill_tracking import track
+from continuation.hill_tracking import follow_eigenpair, track
 from continuation.problem import (STOPPED, SUCCESS, ContinuationOptions, ContinuationPoint,
                                   ContinuationProblem, ContinuationResult, Event, LocatedEvent,
-                                  Stop)
+                                  LocatorFailed, Stop)
 from continuation.pseudo_arclength import PseudoArclength, branch_from, fold_event
 from continuation.screen import Screen, ScreenOptions
 from formulation import fourier
@@ -320,6 +322,77 @@ class _Tracer:
         return Screen(cheap, exact, lambda data: data.method == "hill", ScreenOptions(),
                       reliable=lambda data: not data.liouville_error > LIOUVILLE_TOL)
 
+    def critical_locator(self, kind: str) -> Callable[[ContinuationPoint, ContinuationPoint],
+                                                      tuple[Callable, float, float] | None]:
+        """The locator (continuation.problem.Event) of a period doubling or a Neimark-Sacker
+        point between two points with Hill's multipliers: the one Hill exponent that crosses
+        (the real multiplier nearest -1, or the complex one nearest the unit circle, at the
+        first point), followed by Newton on the Hill matrices of every trial point
+        (continuation.hill_tracking.follow_eigenpair), with test Re mu + 1 or |mu|^2 - 1.
+        The multiplier tests of _pd_test and _ns_test are products over the multipliers, one
+        factor of which is this one's test, so both have the same zero between the points:
+        the located point is where Hill's multiplier is critical, as with the full
+        eigenproblem at every trial point (which cost 136 ms a trial on the 10-inertia chain
+        at H 12, against a few ms for one followed exponent). None (the full test) unless the
+        followed exponent, taken to the second point, is one of that point's selection and
+        its test changes sign there."""
+        pd = kind == PERIOD_DOUBLING
+
+        def value(mu: complex) -> float:
+            return float(mu.real + 1.0) if pd else float(abs(mu) ** 2 - 1.0)
+
+        def from_point(a: ContinuationPoint, b: ContinuationPoint
+                       ) -> tuple[Callable, float, float] | None:
+            """The crossing exponent taken at a, checked at b; values in the order (a, b)."""
+            fa, fb = a.data, b.data
+            mu = fa.multipliers
+            if pd:
+                k = int(np.argmin(np.abs(mu + 1.0)))
+                if abs(mu[k].imag) > 1e-9:
+                    return None
+            else:
+                pairs = np.flatnonzero(mu.imag > 1e-6)
+                if not pairs.size:
+                    return None
+                k = int(pairs[np.argmin(np.abs(np.abs(mu[pairs]) - 1.0))])
+            lam0, v0 = complex(fa.eigenvalues[k]), fa.vectors[:, k]
+
+            def follow(cp: ContinuationPoint) -> complex:
+                D0, D1, D2, nu, _ = self.hill_matrices(cp.y, cp.jacobian)
+                got = follow_eigenpair(D0, D1, D2, lam0, v0)
+                if got is None:
+                    raise LocatorFailed
+                lt = got[0] * 2.0 * np.pi / nu
+                if pd:  # a real multiplier: its exponent on the line, as the selection puts it
+                    return -float(np.exp(lt.real)) if round(lt.imag / np.pi) % 2 else \
+                        float(np.exp(lt.real))
+                return complex(np.exp(lt))
+
+            try:
+                mu_b = follow(b)
+            except LocatorFailed:
+                return None
+            if np.min(np.abs(fb.multipliers - mu_b)) > 1e-6 * max(1.0, abs(mu_b)):
+                return None  # not the family Hill's selection takes at b
+            g_a, g_b = value(complex(mu[k])), value(mu_b)
+            if not g_a * g_b < 0:
+                return None
+            return (lambda cp: value(follow(cp))), g_a, g_b
+
+        def locator(a: ContinuationPoint, b: ContinuationPoint
+                    ) -> tuple[Callable, float, float] | None:
+            if not all(isinstance(f, FloquetResult) and f.method == "hill" and
+                       f.eigenvalues is not None for f in (a.data, b.data)):
+                return None
+            got = from_point(a, b)
+            if got is None:  # e.g. a complex pair at a that splits before the doubling
+                got = from_point(b, a)
+                if got is not None:
+                    got = (got[0], got[2], got[1])
+            return got
+
+        return locator
+
     def point(self, cp: ContinuationPoint) -> BranchPoint:
         fl = cp.data
         w, _, mu = self.at(cp.y)
@@ -380,7 +453,10 @@ def embed(coefficients: np.ndarray, factor: int = 2) -> np.ndarray:
 def doubling_direction(f: FloquetResult, ndof: int, harmonics: int, samples: int) -> np.ndarray:
     """Coefficients (ndof, 4H+1) in harmonics of nu/2 of the critical motion at a period
     doubling: Re or Im of e^(i nu t/2) p(t), p the Hill eigenvector of the multiplier nearest -1
-    (one is a multiple of the other), sampled and projected; unit max-norm."""
+    (one is a multiple of the other), sampled and projected; unit max-norm, its largest
+    coefficient +1. The eigenvector's sign and phase are LAPACK's and can flip with the point's
+    last digits; the convention fixes which of the two period-2q copies (half a period apart,
+    the same orbit) the switched branch follows, so that a rerun follows the same one."""
     k = int(np.argmin(np.abs(f.multipliers + 1.0)))
     v = f.vectors[:, k].reshape(ndof, 2 * harmonics + 1)
     tau = fourier.sample_times(2 * samples)  # child time tau' = nu t / 2
@@ -388,7 +464,7 @@ def doubling_direction(f: FloquetResult, ndof: int, harmonics: int, samples: int
     z = np.exp(1j * tau) * p
     part = z.real if np.linalg.norm(z.real) >= np.linalg.norm(z.imag) else z.imag
     c = fourier.project(part, 2 * harmonics)
-    return c / np.abs(c).max()
+    return c / c.flat[int(np.argmax(np.abs(c)))]
 
 
 def frequency_response(model: Model, omega_start: float, omega_end: float,
@@ -615,10 +691,12 @@ class _Run:
         events = [fold_event(tr.problem, FOLD)]
         if options.stability:
             events.append(Event(PERIOD_DOUBLING, lambda cp: _pd_test(cp.data),
-                                confirm=_pd_confirm))
+                                confirm=_pd_confirm,
+                                locator=tr.critical_locator(PERIOD_DOUBLING)))
             if tr.ndof > 1:
                 events.append(Event(NEIMARK_SACKER, lambda cp: _ns_test(cp.data),
-                                    confirm=_ns_confirm))
+                                    confirm=_ns_confirm,
+                                    locator=tr.critical_locator(NEIMARK_SACKER)))
         before = self.total
         z_first: list[np.ndarray] = []
         max_step = options.continuation.max_step

@@ -61,7 +61,7 @@ def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: 
         if pair is not None:  # the conjugate of one followed already: its conjugate
             lam, v = pair[0].conjugate(), pair[1].conj()
         else:
-            got = _newton(D0, D1, D2, complex(lam), v)
+            got = follow_eigenpair(D0, D1, D2, complex(lam), v)
             if got is None:
                 return None
             lam, v = got
@@ -96,9 +96,10 @@ def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: 
                          "hill-tracked", np.array(lams)[sort])
 
 
-def _newton(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, lam: complex, v: np.ndarray
-            ) -> tuple[complex, np.ndarray] | None:
-    """Newton on [Q(lam) v; c^H v - 1] = 0 from (lam, v); (lam, v) or None."""
+def follow_eigenpair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, lam: complex,
+                     v: np.ndarray) -> tuple[complex, np.ndarray] | None:
+    """Newton on [Q(lam) v; c^H v - 1] = 0 from (lam, v): the eigenpair of the matrices D0,
+    D1, D2 that continues (lam, v), or None where it does not converge quadratically."""
     m = D0.shape[0]
     c = v / np.vdot(v, v)
     x = v.astype(complex)

@@ -130,21 +130,38 @@ class ContinuationPoint:
     data: Any = None
 
 
+class LocatorFailed(Exception):
+    """Raised by a locator's test (:class:`Event`) at a trial point where it cannot stand in
+    for the event's own test: the event is then located again with that test."""
+
+
+#: given the two points around a sign change (their data the exact monitor's), a cheaper test
+#: with the same zero between them and its values there, or None (use the event's test)
+Locator = Callable[[ContinuationPoint, ContinuationPoint],
+                   tuple[Callable[[ContinuationPoint], float], float, float] | None]
+
+
 @dataclass(frozen=True)
 class Event:
     """A special point lies where ``test`` (continuous along the branch) changes sign between
-    two consecutive points; it is then located by regula falsi along the branch.
+    two consecutive points; it is then located along the branch (Brent's method).
 
     uses_data : the test reads the monitor's ``point.data`` (computed for every trial point).
     confirm : at the located point, returns a detail string to keep it, or None to drop it
         (a sign change that is not the bifurcation, e.g. a selection change of Floquet
         exponents); ``count`` says whether such a drop is counted as unconfirmed.
+    locator : optional (:data:`Locator`): a test for the trial points that has the same zero as
+        ``test`` between the two points but needs no monitor there (for a product of Floquet
+        multipliers, the one multiplier that crosses, followed from a bracketing point); the
+        located point still gets the monitor's data, which ``confirm`` reads. Where it raises
+        :class:`LocatorFailed` the event is located with ``test`` instead.
     """
 
     name: str
     test: Callable[[ContinuationPoint], float]
     uses_data: bool = True
     confirm: Callable[[ContinuationPoint], tuple[str | None, bool]] | None = None
+    locator: Locator | None = None
 
 
 @dataclass
