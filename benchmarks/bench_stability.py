@@ -34,6 +34,8 @@ import statistics
 import subprocess
 import sys
 
+import numpy as np
+
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 RUN = r"""
