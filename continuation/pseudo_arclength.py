@@ -228,19 +228,26 @@ class PseudoArclength:
         onto the branch. None if a trial's corrector fails before the first trial (else the
         last trial point). Brent's inverse interpolation takes fewer trials than the Illinois
         regula falsi it replaced (Fig. 14's default curve: 137 against 179 for its 18 events,
-        the special points within 4e-11 in Omega, measured)."""
+        the special points within 4e-11 in Omega, measured).
+
+        A test that jumps instead of passing through zero (Floquet multipliers whose selection
+        changes between the two points) is recognised once the bracket is below 1e-4 of the
+        step while |g| summed over its two ends is still above a tenth of |g_a| + |g_b| (for a
+        continuous test that takes a slope a thousand times its mean over the step): the trial
+        there is returned, for the event's ``confirm`` to reject, instead of bisecting down to
+        ``xtol`` (30 Hill eigenproblems of 136 ms each on the 10-inertia chain, 20 now)."""
         h_b = float(a.tangent @ ((b.y - a.y) / self.scale))
         if not h_b > 0 or not g_a * g_b < 0:
             return None
         za = a.y / self.scale
         trials: dict[float, ContinuationPoint] = {}
+        values: dict[float, float] = {0.0: g_a, h_b: g_b}
         last: list[ContinuationPoint] = []
+        floor = 0.1 * (abs(g_a) + abs(g_b))
 
         def g(h: float) -> float:
-            if h == 0.0:
-                return g_a
-            if h == h_b:
-                return g_b
+            if h in values:
+                return values[h]
             trial = self.correct(za + h * a.tangent, a.tangent)
             if trial is None:
                 raise _TrialFailed
@@ -249,7 +256,14 @@ class PseudoArclength:
                                    a.arclength + h, Jz / self.scale)
             trials[h] = pt
             last[:] = [pt]
-            return float(test(pt))
+            values[h] = value = float(test(pt))
+            hs = sorted(values)
+            for lo, hi in zip(hs, hs[1:]):
+                g_lo, g_hi = values[lo], values[hi]
+                if g_lo * g_hi < 0 and hi - lo <= 1e-4 * h_b and \
+                        abs(g_lo) + abs(g_hi) > floor:
+                    raise _TrialFailed  # a jump: the last trial is at it
+            return value
 
         try:
             h = scipy.optimize.brentq(g, 0.0, h_b, xtol=xtol, maxiter=max_iter,
@@ -352,7 +366,8 @@ class PseudoArclength:
 
 
 class _TrialFailed(Exception):
-    """A trial point of :meth:`PseudoArclength.locate` whose corrector did not converge."""
+    """A trial point of :meth:`PseudoArclength.locate` whose corrector did not converge, or
+    at which the test is seen to jump."""
 
 
 def _first_crossing(z: np.ndarray, z_new: np.ndarray,

@@ -87,6 +87,38 @@ def test_locate_refuses_an_interval_without_a_sign_change():
     assert cont.locate(pts[0], pts[1], g, g(pts[0]), g(pts[1])) is None
 
 
+def _line(y):
+    """R(a, w) = a - w: the straight line a = w."""
+    return np.array([y[0] - y[1]]), np.array([[1.0, -1.0]])
+
+
+@pytest.mark.parametrize("root", [0.31, 0.5, 0.77])
+def test_locate_a_jump_stops_near_it_and_a_steep_root_to_xtol(root):
+    """A test that jumps at w = root is recognised as a jump (far fewer trials than bisecting
+    down to xtol) and the point returned is at the jump to 1e-4 of the step; a continuous test
+    with a slope 300 times its mean near the root is still located to xtol."""
+    cont = PseudoArclength(problem(_line, 0.0, 1.0))
+    pts = list(cont.follow(np.array([0.0, 0.0])))
+    b = next(p for p in pts if p.y[1] > root)
+    a = max((p for p in pts if p.y[1] < root), key=lambda p: p.y[1])
+    calls = []
+
+    def jump(pt):
+        calls.append(pt)
+        return 1.0 if pt.y[1] < root else -2.0
+
+    found = cont.locate(a, b, jump, jump(a), jump(b))
+    span = b.y[1] - a.y[1]
+    assert found is not None and abs(found.y[1] - root) <= 1e-4 * span * math.sqrt(2)
+    assert len(calls) - 2 <= 22
+
+    def steep(pt):  # tanh: slope 300 / span at the root, mean slope about 2 / span
+        return -math.tanh(300.0 * (pt.y[1] - root) / span)
+
+    found = cont.locate(a, b, steep, steep(a), steep(b))
+    assert abs(found.y[1] - root) < 1e-8
+
+
 def test_runs_downwards_with_direction_minus_one():
     a0 = real_roots(1.5)[-1]  # upper branch at w = 1.5
     cont, pts = run(s_curve(), [a0, 1.5], 0.5, 1.5, direction=-1.0)
