@@ -62,6 +62,7 @@ Springer 2004, Ch. 10.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -78,9 +79,22 @@ from formulation.residual import HBSettings, buffered, build_residual
 
 
 # -- CasADi Functions, one set per structure --------------------------------------------------
-_FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
+#: sets kept per process, least recently used dropped first (each holds graphs of a few MB; a
+#: set is per structure and parameter direction, so a sweep over directions must not grow it)
+CACHE_SIZE = 16
+_FUNCTIONS: "OrderedDict[tuple, dict[str, ca.Function]]" = OrderedDict()
 #: build time (s) of each entry of _FUNCTIONS, for the benchmarks
 BUILD_TIMES: dict[tuple, float] = {}
+
+
+def _kept(key: tuple) -> dict[str, ca.Function]:
+    """The set under ``key``, marked as used; the oldest sets beyond CACHE_SIZE dropped."""
+    _FUNCTIONS.move_to_end(key)
+    out = _FUNCTIONS[key]
+    while len(_FUNCTIONS) > CACHE_SIZE:
+        old, _ = _FUNCTIONS.popitem(last=False)
+        BUILD_TIMES.pop(old, None)
+    return out
 
 
 def _key(kind: str, model: Model, *settings: HBSettings) -> tuple:
@@ -130,7 +144,7 @@ def fold_functions(model: Model, settings: HBSettings, dp: Sequence[float]
         J_a = hb._expression(hb._equations, a, w, 1.0)[1]
         _FUNCTIONS[key] = {"second": _second_function(a, w, p, J_a, dp, "fold_second")}
         BUILD_TIMES[key] = time.perf_counter() - t0
-    return _FUNCTIONS[key]
+    return _kept(key)
 
 
 def doubled_settings(settings: HBSettings) -> HBSettings:
@@ -196,7 +210,7 @@ def period_doubling_functions(model: Model, settings: HBSettings, dp: Sequence[f
             "second": _second_function(x2, w, p, J2x, dp, "pd_second"),
         }
         BUILD_TIMES[key] = time.perf_counter() - t0
-    return _FUNCTIONS[key]
+    return _kept(key)
 
 
 def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float]
@@ -257,7 +271,7 @@ def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float
                                   ["a", "w", "p", "theta", "U", "V"], ["d_a_w_mu"]),
         }
         BUILD_TIMES[key] = time.perf_counter() - t0
-    return _FUNCTIONS[key]
+    return _kept(key)
 
 
 # -- the systems -----------------------------------------------------------------------------

@@ -199,6 +199,23 @@ def _fd_check(system, y, rel=1e-5):
     return J
 
 
+def test_function_cache_is_bounded(monkeypatch):
+    """Sets of Functions are kept per structure and direction, at most CACHE_SIZE of them:
+    the least recently used is dropped and rebuilt when asked for again."""
+    import clearance_hbm.bifurcation_systems as bs
+    monkeypatch.setattr(bs, "CACHE_SIZE", 2)
+    monkeypatch.setattr(bs, "_FUNCTIONS", bs.OrderedDict())
+    model, small = cases.get_case("fig14"), HBSettings(harmonics=3, samples=80)
+    e = np.eye(len(model.parameters()))
+    first = fold_functions(model, small, e[0])
+    second = fold_functions(model, small, e[1])
+    assert fold_functions(model, small, e[0]) is first  # used again: now the newest
+    fold_functions(model, small, e[2])  # drops the least recently used, e[1]'s
+    assert len(bs._FUNCTIONS) == 2
+    assert fold_functions(model, small, e[0]) is first
+    assert fold_functions(model, small, e[1]) is not second
+
+
 def test_fold_jacobian_matches_finite_differences(fig14_folds):
     model, folds, _ = fig14_folds
     system = FoldSystem(model, SETTINGS, parameter="alpha")
