@@ -225,8 +225,8 @@ class PseudoArclength:
         """The point between ``a`` and ``b`` where the continuous ``test`` changes sign (g_a,
         g_b its values there), by Brent's method (scipy.optimize.brentq) in the step length
         from ``a`` along its tangent, to a bracket of ``xtol``; every trial point is corrected
-        onto the branch. None if a trial's corrector fails before the first trial (else the
-        last trial point). Brent's inverse interpolation takes fewer trials than the Illinois
+        onto the branch. Where a trial's corrector fails: the last trial point, or None if it
+        was the first. Brent's inverse interpolation takes fewer trials than the Illinois
         regula falsi it replaced (Fig. 14's default curve: 137 against 179 for its 18 events,
         the special points within 4e-11 in Omega, measured).
 
@@ -235,7 +235,8 @@ class PseudoArclength:
         step while |g| summed over its two ends is still above a tenth of |g_a| + |g_b| (for a
         continuous test that takes a slope a thousand times its mean over the step): the trial
         there is returned, for the event's ``confirm`` to reject, instead of bisecting down to
-        ``xtol`` (30 Hill eigenproblems of 136 ms each on the 10-inertia chain, 20 now)."""
+        ``xtol`` (such an event on the 10-inertia chain took 30 trials, each a Hill
+        eigenproblem of 136 ms; a jump now takes 12-14, tests/test_pseudo_arclength.py)."""
         h_b = float(a.tangent @ ((b.y - a.y) / self.scale))
         if not h_b > 0 or not g_a * g_b < 0:
             return None

@@ -166,3 +166,39 @@ def test_inconsistent_checks_back_off():
     s = fake.screen()
     assert [s(_cp(i)).method for i in range(10)] == ["cheap"] * 10
     assert fake.calls == [0, 3, 8] and s.unreliable == 3
+
+
+@pytest.mark.parametrize("case, lo, hi", [("fig14", 0.25, 0.5), ("clutch_and_gear", 0.78, 0.86)])
+def test_crossing_exponent_locates_the_same_special_points_with_fewer_eigenproblems(
+        case, lo, hi, monkeypatch):
+    """Period doublings and Neimark-Sacker points located on the one followed Hill exponent
+    (the events' locator) are those located with Hill's full eigenproblem at every trial point,
+    to 1e-9 in Omega, with fewer full eigenproblems."""
+    import clearance_hbm.frf as frf
+    from formulation import cases
+
+    model = load_model(os.path.join(os.path.dirname(__file__), "..", "clearance_hbm", "examples",
+                                    "clutch_and_gear.toml")) if case == "clutch_and_gear" \
+        else cases.get_case(case)
+    wr = model.reference_frequency()
+    calls = {"hill": 0}
+    original = frf.floquet
+
+    def counted(*args, **kwargs):
+        calls["hill"] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(frf, "floquet", counted)
+    options = FRFOptions(branch_switching=False)
+    located = frequency_response(model, lo * wr, hi * wr, options=options)
+    with_locator = calls["hill"]
+    monkeypatch.setattr(frf._Tracer, "critical_locator",
+                        lambda self, kind: (lambda a, b: None))
+    calls["hill"] = 0
+    full = frequency_response(model, lo * wr, hi * wr, options=options)
+    kinds = {"period_doubling", "neimark_sacker"}
+    mine = [(s.kind, s.omega) for s in located.special_points if s.kind in kinds]
+    theirs = [(s.kind, s.omega) for s in full.special_points if s.kind in kinds]
+    assert mine and [k for k, _ in mine] == [k for k, _ in theirs]
+    assert max(abs(x - y) for (_, x), (_, y) in zip(mine, theirs)) < 1e-9 * wr
+    assert with_locator < calls["hill"], (with_locator, calls["hill"])
