@@ -143,6 +143,9 @@ class PeakSystem:
         B[:n, :n] = Ja.full() / self.s
         B[:n, n] = Jw.full().ravel() / self.s
         B[n] = c
+        if not np.all(np.isfinite(B)):  # Newton diverged: a non-finite G ends it (a result)
+            nan = np.full(n + 1, np.nan)
+            return _Bordered(nan, np.full((n + 1, n + 1), np.nan), nan[:n], nan, nan)
         lu = lu_factor(B)
         e = np.zeros(n + 1)
         e[n] = 1.0

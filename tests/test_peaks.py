@@ -86,3 +86,17 @@ def test_sensitivities_against_central_differences(case2_peaks, name, h):
         s = p.sensitivities[name]
         assert abs(s["value"] - dj) <= 1e-5 * max(abs(dj), 1e-3), (p.Omega, s, dj)
         assert abs(s["omega"] - dw) <= 1e-5 * max(abs(dw), 1e-3), (p.Omega, s, dw)
+
+
+def test_a_diverging_peak_newton_is_a_result_not_an_exception():
+    """Newton on the bordered peak system that lands on a non-finite iterate ends as "not
+    converged" (a grid of frequency responses in the optimisation's brute-force check met one),
+    instead of LAPACK refusing the non-finite matrix."""
+    model = cases.get_case("fig14")
+    system = PeakSystem(model, SETTINGS, parse_measure("p2p", model, SETTINGS))
+    n = system.nvar
+    direction = np.zeros(n + 1)
+    direction[n] = 1.0
+    start = np.full(n, np.inf)
+    it, x, at = system.locate(start, 0.5 * model.reference_frequency(), direction)
+    assert not it.converged and it.message == "residual not finite" and at is None
