@@ -72,7 +72,8 @@ def bordered_solve(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> BorderedSolut
     M = [[A, b], [c^H, 0]] (module docstring). Real if A, b, c are real, complex otherwise.
 
     Raises numpy.linalg.LinAlgError if M is exactly singular (the borders are orthogonal to
-    the null vectors, or A has a null space of dimension two or more).
+    the null vectors, or A has a null space of dimension two or more) or not finite (A at a
+    diverged iterate).
     """
     A = np.asarray(A)
     b = np.asarray(b).ravel()
@@ -87,6 +88,8 @@ def bordered_solve(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> BorderedSolut
     M[:n, :n] = A
     M[:n, n] = b
     M[n, :n] = np.conj(c)
+    if not np.all(np.isfinite(M)):
+        raise np.linalg.LinAlgError("bordered matrix is not finite")
     with warnings.catch_warnings():
         # an exactly singular M is reported by the check below, as an exception
         warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)

@@ -68,7 +68,14 @@ class PseudoArclength:
     # -- building blocks --------------------------------------------------------------------
     def _eval(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.evaluations += 1
-        r, J = self.problem.evaluate(z * self.scale)
+        try:
+            r, J = self.problem.evaluate(z * self.scale)
+        except np.linalg.LinAlgError:
+            # the problem cannot be evaluated here (a defining system whose bordered matrix
+            # is singular or not finite at a diverged iterate): a non-finite residual, which
+            # fails the corrector and shortens the step, as any failed correction does
+            n = self.problem.size
+            return np.full(n - 1, np.nan), np.full((n - 1, n), np.nan)
         return np.asarray(r, dtype=float).ravel(), np.asarray(J, dtype=float) * self.scale
 
     @staticmethod

@@ -117,6 +117,12 @@ def test_bordered_rejects_borders_orthogonal_to_the_null_space():
         bordered_solve(A, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
 
 
+def test_bordered_rejects_a_matrix_that_is_not_finite():
+    A = np.diag([1.0, np.nan, 3.0])
+    with pytest.raises(np.linalg.LinAlgError, match="not finite"):
+        bordered_solve(A, np.ones(3), np.ones(3))
+
+
 # -- second-derivative term against differences of the analytic Jacobian ---------------------
 def _second_term_check(model, rng, amplitude, omega, parameters):
     """u' d(dR/da v)/dz for all z from the fold Functions against central differences of

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from continuation.problem import BAD_START, MAX_POINTS, REACHED_BOUND, STOPPED, Event, Stop
+from continuation.problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED, Event,
+                                  Stop)
 from continuation.pseudo_arclength import (ContinuationOptions, ContinuationProblem,
                                            PseudoArclength, branch_from, continuation,
                                            fold_event)
@@ -117,6 +118,21 @@ def test_locate_a_jump_stops_near_it_and_a_steep_root_to_xtol(root):
 
     found = cont.locate(a, b, steep, steep(a), steep(b))
     assert abs(found.y[1] - root) < 1e-8
+
+
+def test_a_problem_that_cannot_be_evaluated_ends_the_branch_as_a_result():
+    """An evaluation that raises LinAlgError (a defining system whose bordered matrix is lost)
+    counts as a failed correction: the step shrinks and the branch ends with a status and a
+    message, not an exception from inside the corrector."""
+    def evaluate(y):
+        if y[1] > 1.2:
+            raise np.linalg.LinAlgError("bordered matrix is singular")
+        return s_curve()(y)
+
+    a0 = real_roots(0.5)[0]
+    cont, pts = run(evaluate, [a0, 0.5], 0.5, 1.5)
+    assert pts and all(p.y[1] <= 1.2 for p in pts)
+    assert cont.status == MIN_STEP and "step" in cont.message
 
 
 def test_runs_downwards_with_direction_minus_one():
