@@ -14,7 +14,7 @@ sub-harmonic.
 Definitions used here (the paper gives none in formulas):
 
 - G: every Omega where delta_m of the period-1 HBM branch (n_max = 12) crosses +b or -b, found by
-  regula falsi in Omega with the HBM Newton-solved at each trial from the interpolated
+  Brent's method in Omega with the HBM Newton-solved at each trial from the interpolated
   neighbouring coefficients (so it stays on that part of the branch). G of the criterion is the
   highest such crossing (coming down from high Omega, where delta_m sits at its static value,
   the first stage change); infinity if there is none.
@@ -32,6 +32,7 @@ import sys
 from typing import Sequence
 
 import numpy as np
+import scipy.optimize
 
 from clearance_hbm.branch import Branch, FrequencyResponse
 from clearance_hbm.point import PointOptions, solve_point
@@ -64,33 +65,40 @@ def _mean_offset(branch: Branch, a, b, w: float, level: float):
     return sol, (sol.summary().mean - level if sol.converged else math.nan)
 
 
-def crossings(branch: Branch, level: float, tol: float = 1e-10) -> list[dict]:
-    """Every Omega where delta_m of ``branch`` crosses ``level``, refined by regula falsi in
-    Omega between the two bracketing branch points (HBM Newton-solved at each trial)."""
+def _refine(branch: Branch, a, b, fa: float, fb: float, level: float):
+    """(w, solution) where delta_m - level (fa, fb at the branch points a, b) vanishes between
+    them, by Brent's method (scipy.optimize.brentq) in w to 1e-12 of w_r, the HBM
+    Newton-solved at each trial; solution None if a corrector failed."""
+    known = {a.omega: fa, b.omega: fb}
+    solved = {}
+
+    def offset(w: float) -> float:
+        if w in known:
+            return float(known[w])
+        sol, f = _mean_offset(branch, a, b, w, level)
+        if not math.isfinite(f):
+            raise ArithmeticError  # the corrector failed
+        solved[w] = sol
+        return f
+
+    try:
+        w = scipy.optimize.brentq(offset, a.omega, b.omega,
+                                  xtol=1e-12 * branch.model.reference_frequency(),
+                                  full_output=True, disp=False)[0]
+    except ArithmeticError:
+        return math.nan, None
+    return w, solved.get(w)
+
+
+def crossings(branch: Branch, level: float) -> list[dict]:
+    """Every Omega where delta_m of ``branch`` crosses ``level``, refined between the two
+    bracketing branch points (:func:`_refine`)."""
     w_r = branch.model.reference_frequency()
     mean = branch.column("mean") - level
     out = []
     for i in np.flatnonzero(np.sign(mean[:-1]) * np.sign(mean[1:]) < 0):
         a, b = branch.points[i], branch.points[i + 1]
-
-        wa, fa, wb, fb = a.omega, mean[i], b.omega, mean[i + 1]
-        sol, side = None, 0
-        for _ in range(60):  # Illinois regula falsi
-            w = (wa * fb - wb * fa) / (fb - fa)
-            sol, f = _mean_offset(branch, a, b, w, level)
-            if not math.isfinite(f):
-                sol = None
-                break
-            if abs(f) < tol or abs(wb - wa) < 1e-13 * w_r:
-                break
-            if f * fb > 0:
-                wb, fb = w, f
-                fa = fa / 2 if side == -1 else fa
-                side = -1
-            else:
-                wa, fa = w, f
-                fb = fb / 2 if side == 1 else fb
-                side = 1
+        w, sol = _refine(branch, a, b, mean[i], mean[i + 1], level)
         if sol is None:  # the corrector failed: linear interpolation between the two points
             w = a.omega + (b.omega - a.omega) * mean[i] / (mean[i] - mean[i + 1])
         flags = {int(branch.stable[i]), int(branch.stable[i + 1])}

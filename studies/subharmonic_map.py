@@ -9,7 +9,7 @@ period-doubled branches, on a local process pool) gives per cell
 - found: a genuine period-2 branch switched from the period-1 branch at a doubling above
   Omega_P1 (the Fig. 13 study's definition: sub-harmonic content above 1e-3 somewhere on it);
 - Omega_P1: the Omega of the largest delta_max of the period-1 branch; G: the highest Omega
-  where delta_m of that branch crosses +b or -b, located by regula falsi on the harmonic balance
+  where delta_m of that branch crosses +b or -b, located by Brent's method on the harmonic balance
   (both as in ``studies/fig13_mean_crossover.py``, here on the branch read back from the
   sweep's stored coefficients); infinity if delta_m never leaves the first stage;
 - predicted: l = G - Omega_P1 >= Omega_P1; agree: predicted == found.
