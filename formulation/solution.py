@@ -13,6 +13,7 @@ import numpy as np
 
 from . import fourier
 from .equations import Model, numeric_equations
+from .measures import series_max_rows
 from .residual import HBSettings
 from .summary import Regime, ResponseSummary, classify, summarize
 
@@ -68,14 +69,14 @@ class HBMSolution:
 
     # -- summary numbers ------------------------------------------------------------------------
     def extremes(self, coefficients: np.ndarray | None = None) -> tuple[float, float]:
-        """(max, min) of the trigonometric polynomial: densest sample, refined by Newton on d'."""
-        c = self.output_coefficients if coefficients is None else coefficients
-        n = max(64 * self.settings.size, 4096)
-        tau = 2.0 * np.pi * np.arange(n) / n
-        x = fourier.sample(c, n)
-        i_max, i_min = int(np.argmax(x)), int(np.argmin(x))
-        return (max(x[i_max], _refine(c, tau[i_max], 2.0 * np.pi / n)),
-                min(x[i_min], _refine(c, tau[i_min], 2.0 * np.pi / n)))
+        """(max, min) of the trigonometric polynomial, by the certified search of
+        :func:`formulation.measures.series_max_rows` on x and -x. (Its own search, the densest
+        sample refined by Newton, missed the global minimum where three nearly equal minima
+        compete: 6e-7 off, found by the hypothesis test of tests/test_solution.py.)"""
+        c = np.asarray(self.output_coefficients if coefficients is None else coefficients,
+                       dtype=float).ravel()
+        top = series_max_rows(np.vstack([c, -c]))
+        return float(top[0]), float(-top[1])
 
     def _summary_of(self, c: np.ndarray) -> ResponseSummary:
         amp = fourier.amplitudes(c)
@@ -151,18 +152,3 @@ class HBMSolution:
         return out
 
 
-def _refine(c: np.ndarray, tau: float, width: float) -> float:
-    """Value at the stationary point of the series near ``tau`` (Newton on its derivative);
-    the sample value's neighbour if Newton leaves the sample interval."""
-    start = tau
-    for _ in range(8):
-        d1, d2 = (fourier.evaluate(c, np.array([tau]), k)[0] for k in (1, 2))
-        if d2 == 0.0:
-            break
-        tau -= d1 / d2
-        if abs(tau - start) > width:
-            tau = start
-            break
-        if abs(d1 / d2) < 1e-14:
-            break
-    return float(fourier.evaluate(c, np.array([tau]))[0])

@@ -1,7 +1,7 @@
 """Post-processing of a harmonic-balance solution and the Fourier helpers."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from formulation import HBSettings, fourier
 from formulation.cases import fig14
@@ -19,6 +19,8 @@ def make(c, omega=0.7, q=1):
 
 @settings(max_examples=40, deadline=None)
 @given(c=coef)
+# three nearly equal minima: the densest sample's own minimum was not the global one
+@example(c=[0.0, 0.0, 0.0, 0.0, 6.103515625e-05, 1.0, 0.09375, 0.0, 6.103515625e-05])
 def test_extremes_rms_and_mean_against_dense_sampling(c):
     sol = make(c)
     t, x = sol.time_series(points=200_000)
