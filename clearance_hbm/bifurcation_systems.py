@@ -61,8 +61,6 @@ Springer 2004, Ch. 10.
 
 from __future__ import annotations
 
-import time
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -73,28 +71,16 @@ from continuation.bordered import BorderedSolution, Borders
 from continuation.floquet import FloquetResult, floquet
 from continuation.newton import newton
 from formulation import fourier
+from formulation.cache import BoundedCache
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError
 from formulation.residual import HBSettings, buffered, build_residual
 
 
 # -- CasADi Functions, one set per structure --------------------------------------------------
-#: sets kept per process, least recently used dropped first (each holds graphs of a few MB; a
-#: set is per structure and parameter direction, so a sweep over directions must not grow it)
-CACHE_SIZE = 16
-_FUNCTIONS: "OrderedDict[tuple, dict[str, ca.Function]]" = OrderedDict()
-#: build time (s) of each entry of _FUNCTIONS, for the benchmarks
-BUILD_TIMES: dict[tuple, float] = {}
-
-
-def _kept(key: tuple) -> dict[str, ca.Function]:
-    """The set under ``key``, marked as used; the oldest sets beyond CACHE_SIZE dropped."""
-    _FUNCTIONS.move_to_end(key)
-    out = _FUNCTIONS[key]
-    while len(_FUNCTIONS) > CACHE_SIZE:
-        old, _ = _FUNCTIONS.popitem(last=False)
-        BUILD_TIMES.pop(old, None)
-    return out
+#: sets kept per process (formulation.cache): a set is per structure and parameter direction,
+#: so a sweep over directions must not grow it
+_FUNCTIONS: "BoundedCache[dict[str, ca.Function]]" = BoundedCache(16)
 
 
 def _key(kind: str, model: Model, *settings: HBSettings) -> tuple:
@@ -135,16 +121,16 @@ def fold_functions(model: Model, settings: HBSettings, dp: Sequence[float]
     column (:func:`_second_function`)."""
     dp = np.asarray(dp, dtype=float)
     key = _key("fold", model, settings) + (dp.tobytes(),)
-    if key not in _FUNCTIONS:
-        t0 = time.perf_counter()
+
+    def build() -> dict[str, ca.Function]:
         hb = build_residual(model, settings)
         a, w, p, _, _, _ = hb._sensitivity_terms
         # a fresh expression of dR/da (not the lam-call in hb.RJ): the same graph, one level
         # of Function calls less to differentiate through
         J_a = hb._expression(hb._equations, a, w, 1.0)[1]
-        _FUNCTIONS[key] = {"second": _second_function(a, w, p, J_a, dp, "fold_second")}
-        BUILD_TIMES[key] = time.perf_counter() - t0
-    return _kept(key)
+        return {"second": _second_function(a, w, p, J_a, dp, "fold_second")}
+
+    return _FUNCTIONS.get(key, build)
 
 
 def doubled_settings(settings: HBSettings) -> HBSettings:
@@ -194,8 +180,8 @@ def period_doubling_functions(model: Model, settings: HBSettings, dp: Sequence[f
     st2 = doubled_settings(settings)
     dp = np.asarray(dp, dtype=float)
     key = _key("period_doubling", model, settings, st2) + (dp.tobytes(),)
-    if key not in _FUNCTIONS:
-        t0 = time.perf_counter()
+
+    def build() -> dict[str, ca.Function]:
         hb, hb2 = build_residual(model, settings), build_residual(model, st2)
         _, w, p, _, _, _ = hb2._sensitivity_terms  # p of hb2's equations
         a = ca.MX.sym("a", hb.nvar)
@@ -204,13 +190,13 @@ def period_doubling_functions(model: Model, settings: HBSettings, dp: Sequence[f
         odd = [int(i) for i in odd_indices(model.ndof, st2.harmonics)]
         x2 = ca.MX.sym("x2", hb2.nvar)
         J2x = hb2._expression(hb2._equations, x2, w, 1.0)[1]
-        _FUNCTIONS[key] = {
+        return {
             "odd": ca.Function("pd_odd_block", [a, w, p], [ca.densify(J2[odd, odd])],
                                ["a", "w", "p"], ["A"]),
             "second": _second_function(x2, w, p, J2x, dp, "pd_second"),
         }
-        BUILD_TIMES[key] = time.perf_counter() - t0
-    return _kept(key)
+
+    return _FUNCTIONS.get(key, build)
 
 
 def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float]
@@ -230,8 +216,8 @@ def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float
     :func:`_second_function`)."""
     dp = np.asarray(dp, dtype=float)
     key = _key("neimark_sacker", model, settings) + (dp.tobytes(),)
-    if key not in _FUNCTIONS:
-        t0 = time.perf_counter()
+
+    def build() -> dict[str, ca.Function]:
         hb = build_residual(model, settings)
         a, w, p, _, _, _ = hb._sensitivity_terms
         eq = hb._equations
@@ -262,7 +248,7 @@ def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float
         d_w = ca.jtimes(phi, w, ca.DM(1.0))
         d_mu = ca.jtimes(phi, p, ca.sparsify(ca.DM(dp)))
         second = ca.densify(ca.vertcat(ca.horzcat(d_re, d_im), d_w, d_mu))
-        _FUNCTIONS[key] = {
+        return {
             "hill": ca.Function("hill_pencil", [a, w, p], [D0, ca.densify(D1), ca.densify(D2)],
                                 ["a", "w", "p"], ["Delta0", "Delta1", "Delta2"]),
             "linear": ca.Function("hill_pencil_linear", [w, p], [ca.densify(D1), ca.densify(D2)],
@@ -270,8 +256,8 @@ def hill_pencil_functions(model: Model, settings: HBSettings, dp: Sequence[float
             "second": ca.Function("ns_second", [a, w, p, theta, U, V], [second],
                                   ["a", "w", "p", "theta", "U", "V"], ["d_a_w_mu"]),
         }
-        BUILD_TIMES[key] = time.perf_counter() - t0
-    return _kept(key)
+
+    return _FUNCTIONS.get(key, build)
 
 
 # -- the systems -----------------------------------------------------------------------------
@@ -688,4 +674,4 @@ class NeimarkSackerSystem(BifurcationSystem):
 __all__ = ["BifurcationSystem", "FoldSystem", "PeriodDoublingSystem", "NeimarkSackerSystem",
            "Critical", "NewtonResult", "doubled_settings", "embedding_matrix", "odd_indices",
            "even_indices", "fold_functions", "period_doubling_functions",
-           "hill_pencil_functions", "BUILD_TIMES"]
+           "hill_pencil_functions"]

@@ -51,6 +51,7 @@ from scipy.linalg import lu_factor, lu_solve
 from continuation.floquet import floquet
 from continuation.newton import NewtonIterate, newton
 from formulation.equations import Model, numeric_equations
+from formulation.cache import BoundedCache
 from formulation.errors import InputError
 from formulation.measures import Measure, parse_measure
 from formulation.residual import HBSettings, build_residual, residual_key
@@ -201,12 +202,11 @@ class _Bordered:
     J_p: np.ndarray
 
 
-_FUNCTIONS: dict[tuple, dict[str, ca.Function]] = {}
+_FUNCTIONS: "BoundedCache[dict[str, ca.Function]]" = BoundedCache(32)
 
 
 def _functions(model: Model, settings: HBSettings, measure: Measure) -> dict[str, ca.Function]:
-    key = (residual_key(model, settings), measure.name)
-    if key not in _FUNCTIONS:
+    def build() -> dict[str, ca.Function]:
         hb = build_residual(model, settings)
         a, w, p, _, _, _ = hb._sensitivity_terms
         R = hb._expression(hb._equations, a, w, 1.0, jacobians=False)[0]
@@ -224,7 +224,7 @@ def _functions(model: Model, settings: HBSettings, measure: Measure) -> dict[str
         t = ca.MX.sym("t", hb.nvar + 1)
         grad_z = ca.vertcat(ca.gradient(J, a), ca.gradient(J, w))
         phi = ca.dot(grad_z, t) - ca.dot(u, ca.mtimes(R_a, t[:hb.nvar]) + R_w * t[hb.nvar])
-        _FUNCTIONS[key] = {
+        return {
             "grad": ca.Function("peak_grad", [a, w, p], [grad_z, ca.gradient(J, p)]),
             "row": ca.Function("peak_row", [a, w, p, u, t],
                                [ca.gradient(phi, z), ca.gradient(phi, p)]),
@@ -232,9 +232,8 @@ def _functions(model: Model, settings: HBSettings, measure: Measure) -> dict[str
             "Fp": ca.Function("peak_Fp", [a, w, lam, p, s], [ca.jacobian(F, p),
                                                               ca.gradient(L, p)]),
         }
-        if len(_FUNCTIONS) > 32:
-            _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
-    return _FUNCTIONS[key]
+
+    return _FUNCTIONS.get((residual_key(model, settings), measure.name), build)
 
 
 def find_peaks(response: FrequencyResponse, measure: str = "p2p",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -12,6 +11,7 @@ from continuation.newton import NewtonOptions, NewtonResult, NewtonSolver
 from continuation.problem import REACHED_BOUND, ContinuationOptions, ContinuationProblem
 from continuation.pseudo_arclength import PseudoArclength
 from formulation import fourier
+from formulation.cache import BoundedCache
 from formulation.equations import Model, numeric_equations
 from formulation.errors import InputError, is_real
 from formulation.initial_guess import linear_guess, mean_point, subharmonic_seeds
@@ -20,8 +20,7 @@ from formulation.solution import HBMSolution
 
 #: Newton solvers per residual (keyed by its structure key, not by object identity) and options;
 #: bounded like the residual cache it sits on
-_SOLVERS: "OrderedDict[tuple, NewtonSolver]" = OrderedDict()
-_SOLVERS_SIZE = 32
+_SOLVERS: "BoundedCache[NewtonSolver]" = BoundedCache(32)
 
 #: the amplitude homotopy's steps: the excitation factor lam and unscaled coefficients
 HOMOTOPY = ContinuationOptions(step=0.05, min_step=1e-5, max_step=0.5, max_corrections=12,
@@ -30,11 +29,7 @@ HOMOTOPY = ContinuationOptions(step=0.05, min_step=1e-5, max_step=0.5, max_corre
 
 def _solver(hb: HarmonicBalance, options: NewtonOptions) -> NewtonSolver:
     key = (getattr(hb, "key", None) or id(hb), options)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = NewtonSolver(hb.scaled, options, hb.scaled_jacobian)
-        while len(_SOLVERS) > _SOLVERS_SIZE:
-            _SOLVERS.popitem(last=False)
-    return _SOLVERS[key]
+    return _SOLVERS.get(key, lambda: NewtonSolver(hb.scaled, options, hb.scaled_jacobian))
 
 
 def _homotopy_residual(hb: HarmonicBalance, wps0: np.ndarray):

@@ -21,7 +21,6 @@ are cached by what changes their structure.
 from __future__ import annotations
 
 import warnings
-from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable, Sequence
@@ -33,6 +32,7 @@ from . import fourier
 from .aft import harmonic_map
 from .equations import Equations, Model, column, symbols
 from .errors import InputError, check_int
+from .cache import BoundedCache
 from .resources import check_memory
 
 
@@ -115,7 +115,7 @@ class HarmonicBalance:
         self.RJ = ca.Function("RJ", [a, w, p], [R, J_a1, J_w1], ["a", "w", "p"],
                               ["R", "dR_da", "dR_dw"])
         self._sensitivity_terms = (a, w, p, R, J_a1, J_w1)
-        self._directions: dict[bytes, ca.Function] = {}  # RJ_direction_dense's, by dp
+        self._directions: BoundedCache[ca.Function] = BoundedCache(8)  # by dp
         self._equations = eq
         s = ca.MX.sym("s")
         wps = ca.vertcat(w, p, s, lam)
@@ -157,19 +157,16 @@ class HarmonicBalance:
         through the shared graph it would also differentiate dR/da's kink terms, whose outputs
         it then drops (0.41 against 0.88 ms for a clearance parameter, measured)."""
         dp = np.asarray(dp, dtype=float).ravel()
-        key = dp.tobytes()
-        f = self._directions.get(key)
-        if f is None:
+
+        def build() -> ca.Function:
             a, w, p, R, J_a, J_w = self._sensitivity_terms
             R_only = self._expression(self._equations, a, w, 1.0, jacobians=False)[0]
             R_dp = ca.jtimes(R_only, p, ca.sparsify(ca.DM(dp)))
-            f = ca.Function("RJ_direction_dense", [a, w, p],
-                            [ca.densify(ca.horzcat(R, J_a, J_w, R_dp))], ["a", "w", "p"],
-                            ["RJ"])
-            self._directions[key] = f
-            while len(self._directions) > 8:
-                self._directions.pop(next(iter(self._directions)))
-        return f
+            return ca.Function("RJ_direction_dense", [a, w, p],
+                               [ca.densify(ca.horzcat(R, J_a, J_w, R_dp))], ["a", "w", "p"],
+                               ["RJ"])
+
+        return self._directions.get(dp.tobytes(), build)
 
     @cached_property
     def hill(self) -> ca.Function:
@@ -305,10 +302,8 @@ def buffered(f: ca.Function) -> Callable[..., np.ndarray]:
     return evaluate
 
 
-#: residuals kept per process, least recently used dropped first: a sweep over many model
-#: structures must not grow without bound (each holds compiled graphs of a few MB)
-CACHE_SIZE = 16
-_CACHE: "OrderedDict[tuple, HarmonicBalance]" = OrderedDict()
+#: residuals kept per process (formulation.cache)
+_CACHE: "BoundedCache[HarmonicBalance]" = BoundedCache(16)
 
 
 def residual_key(model: Model, settings: HBSettings) -> tuple:
@@ -325,13 +320,11 @@ def build_residual(model: Model, settings: HBSettings = HBSettings()) -> Harmoni
     reuses the same Functions.
     """
     key = residual_key(model, settings)
-    hb = _CACHE.get(key)
-    if hb is None:
+
+    def build() -> HarmonicBalance:
         check_memory(settings.harmonics, settings.samples)
-        hb = _CACHE[key] = HarmonicBalance(model, settings)
+        hb = HarmonicBalance(model, settings)
         hb.key = key
-        while len(_CACHE) > CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    else:
-        _CACHE.move_to_end(key)
-    return hb
+        return hb
+
+    return _CACHE.get(key, build)

@@ -206,11 +206,11 @@ def _fd_check(system, y, rel=1e-5):
 
 
 def test_function_cache_is_bounded(monkeypatch):
-    """Sets of Functions are kept per structure and direction, at most CACHE_SIZE of them:
-    the least recently used is dropped and rebuilt when asked for again."""
+    """Sets of Functions are kept per structure and direction, a bounded number of them: the
+    least recently used is dropped and rebuilt when asked for again."""
     import clearance_hbm.bifurcation_systems as bs
-    monkeypatch.setattr(bs, "CACHE_SIZE", 2)
-    monkeypatch.setattr(bs, "_FUNCTIONS", bs.OrderedDict())
+    from formulation.cache import BoundedCache
+    monkeypatch.setattr(bs, "_FUNCTIONS", BoundedCache(2))
     model, small = cases.get_case("fig14"), HBSettings(harmonics=3, samples=80)
     e = np.eye(len(model.parameters()))
     first = fold_functions(model, small, e[0])
