@@ -40,9 +40,8 @@ HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 RUN = r"""
 import json, sys, time
-import numpy as np
 sys.path.insert(0, "benchmarks")
-from formulation import cases
+from formulation import cases, fourier
 from formulation.residual import HBSettings
 import clearance_hbm.frf as frf
 from bench_foundation import ten_dof_chain
@@ -76,8 +75,8 @@ out = {"seconds": t, "points": points, "branches": [len(b) for b in r.branches],
        "special": [(s.kind, s.branch, s.omega / w) for s in r.special_points]}
 if opts.get("per_point"):
     def amplitudes(c):  # per harmonic, unchanged by a shift in time (a switched branch's
-        return [float(x) for x in np.hypot(c[:, 1::2], c[:, 2::2]).ravel()] + \
-            [float(x) for x in c[:, 0]]  # copy half a period on is the same orbit)
+        # copy half a period on is the same orbit)
+        return [float(x) for x in fourier.amplitudes(c).ravel()] + [float(x) for x in c[:, 0]]
     out["per_point"] = [[(p.omega / w, float(abs(p.multipliers).max()), bool(p.stable),
                           amplitudes(p.coefficients)) for p in b.points] for b in r.branches]
 print(json.dumps(out))
