@@ -32,6 +32,7 @@ import numpy as np
 
 from . import fourier
 from .clearance import Clearance
+from .folded_dft import basis_rows, trig_series, trig_sums
 
 _MAPS: dict[tuple, ca.Function] = {}
 
@@ -45,11 +46,10 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
     side = clearance.one_sided
     key = (clearance.sharpness, H, N, jacobian, correct) + ((side,) if side else ())
     if key not in _MAPS:
-        G, Gp = (ca.DM(m) for m in fourier.collocation(H, N))
         u = ca.MX.sym("u", fourier.size(H))
         alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
-        x = ca.mtimes(G, u)
-        g = ca.mtimes(Gp, clearance.force(x, alpha, bp, bm))
+        x = synthesis(H, N, u)
+        g = _weights(H, N) * analysis(H, N, clearance.force(x, alpha, bp, bm))
         levels = _levels(side, bp, bm)
         if correct:
             kink, dkink = _kink_terms(u, x, alpha, levels, H, N, jacobian)
@@ -100,14 +100,10 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, flo
     """
     h = 2.0 * np.pi / N
     D = fourier.derivative(H)
-    G = fourier.basis(H, fourier.sample_times(N))
-    weights = np.full(fourier.size(H), 2.0 / N)
-    weights[0] = 1.0 / N
     roll = np.roll(np.arange(N), -1)
-    GT, GnT = ca.DM(G.T), ca.DM(G[roll].T)
     Dd, D2d = ca.sparsify(ca.DM(D)), ca.sparsify(ca.DM(D @ D))  # 2x2 blocks: keep sparse
     P = ca.DM(ca.Sparsity.triplet(N, N, list(range(N)), [int(r) for r in roll]), 1.0)  # x_(i+1)
-    xd, xdd = ca.mtimes(GT.T, ca.mtimes(Dd, u)), ca.mtimes(GT.T, ca.mtimes(D2d, u))
+    xd, xdd = synthesis(H, N, ca.mtimes(Dd, u)), synthesis(H, N, ca.mtimes(D2d, u))
     x_next = ca.mtimes(P, x)
     d = x - x_next
     slope = ca.fabs(d) / h  # |x'| between the samples
@@ -155,10 +151,11 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, flo
                 glob[(m, 3)] = glob[(m, 3)] + Qn * db * th_n
     k_loc = (1.0 - alpha) * 0.5 * h
     k_glob = -(1.0 - alpha) * h / 12.0
-    W = ca.DM(weights)
-    integral = ca.mtimes(GT, qs[0]) + 2.0 * ca.mtimes(Dd.T, ca.mtimes(GT, qs[1])) \
-        + ca.mtimes(D2d.T, ca.mtimes(GT, qs[2]))
-    term = k_loc * W * (ca.mtimes(GT, e1) + ca.mtimes(GnT, e2)) + k_glob * W * integral
+    W = _weights(H, N)
+    integral = analysis(H, N, qs[0]) + 2.0 * ca.mtimes(Dd.T, analysis(H, N, qs[1])) \
+        + ca.mtimes(D2d.T, analysis(H, N, qs[2]))
+    # Gamma(tau_(i+1))' e2_i is the analysis of e2 moved one sample on
+    term = k_loc * W * analysis(H, N, e1 + ca.mtimes(P.T, e2)) + k_glob * W * integral
     if not jacobian:
         return term, None
     R = ca.sparsify(ca.DM(shift_matrix(H, N)))
@@ -181,6 +178,23 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, flo
     return term, jacobian_with
 
 
+def synthesis(H: int, N: int, u: ca.MX) -> ca.MX:
+    """Gamma u: the series of the coefficient vector(s) u at the N samples (Eq. 11)."""
+    return trig_series(basis_rows(H), N, u)
+
+
+def analysis(H: int, N: int, v: ca.MX) -> ca.MX:
+    """Gamma' v: the trigonometric sums of the sampled column(s) v (Gamma^+ = W Gamma')."""
+    return trig_sums(basis_rows(H), N, v)
+
+
+def _weights(H: int, N: int) -> ca.DM:
+    """The diagonal of W in Gamma^+ = W Gamma' (Eq. 13): 1/N, then 2/N."""
+    w = np.full(fourier.size(H), 2.0 / N)
+    w[0] = 1.0 / N
+    return ca.DM(w)
+
+
 def shift_matrix(H: int, N: int) -> np.ndarray:
     """R with basis(tau + h) = basis(tau) R, h = 2 pi / N: the rotation of every harmonic."""
     R = np.zeros((fourier.size(H), fourier.size(H)))
@@ -192,18 +206,16 @@ def shift_matrix(H: int, N: int) -> np.ndarray:
     return R
 
 
-_GRAM: dict[tuple[int, int], tuple[ca.DM, ca.DM]] = {}
+_GRAM: dict[tuple[int, int], ca.DM] = {}
 
 
 def gram(H: int, N: int, V: ca.MX) -> list[ca.MX]:
     """Gamma^+ diag(v) Gamma for every column v of V (N x m), from the trigonometric sums
     sum_i v_i cos(m tau_i), sum_i v_i sin(m tau_i), m <= 2H: products of two harmonics are sums
-    of harmonics up to 2H, so (4H+1) N operations per column replace the (2H+1)^2 N of the
-    product, and a constant sparse map places the sums."""
+    of harmonics up to 2H, so (4H+1) N operations per column (a third of that folded,
+    :mod:`formulation.folded_dft`) replace the (2H+1)^2 N of the product, and a constant sparse
+    map places the sums."""
     if (H, N) not in _GRAM:
-        tau = fourier.sample_times(N)
-        m = np.arange(2 * H + 1)
-        F = np.vstack([np.cos(np.outer(m, tau)), np.sin(np.outer(m[1:], tau))])
         size = fourier.size(H)
         w = np.full(size, 2.0 / N)
         w[0] = 1.0 / N
@@ -236,10 +248,11 @@ def gram(H: int, N: int, V: ca.MX) -> list[ca.MX]:
                     rows.append(j + kk * size)  # column-major, as casadi reshapes
                     cols.append(idx)
                     vals.append(w[j] * f)
-        T = np.zeros((size * size, F.shape[0]))
+        T = np.zeros((size * size, 4 * H + 1))
         np.add.at(T, (rows, cols), vals)
-        _GRAM[(H, N)] = (ca.DM(F), ca.DM(ca.sparsify(ca.DM(T))))
-    F, T = _GRAM[(H, N)]
+        _GRAM[(H, N)] = ca.DM(ca.sparsify(ca.DM(T)))
+    T = _GRAM[(H, N)]
     size = fourier.size(H)
-    sums = ca.mtimes(F, V)
+    orders = [(m, 0) for m in range(2 * H + 1)] + [(m, 1) for m in range(1, 2 * H + 1)]
+    sums = trig_sums(orders, N, V)
     return [ca.reshape(ca.mtimes(T, sums[:, i]), size, size) for i in range(V.shape[1])]
