@@ -46,7 +46,7 @@ from continuation.floquet import FloquetResult, floquet
 from continuation.hill_tracking import follow_eigenpair, track
 from continuation.problem import (STOPPED, SUCCESS, ContinuationOptions, ContinuationPoint,
                                   ContinuationProblem, ContinuationResult, Event, LocatedEvent,
-                                  LocatorFailed, Stop)
+                                  LocatorFailed, NotACrossing, Stop)
 from continuation.pseudo_arclength import PseudoArclength, branch_from, fold_event
 from continuation.screen import Screen, ScreenOptions
 from formulation import fourier
@@ -389,7 +389,24 @@ class _Tracer:
                 got = from_point(b, a)
                 if got is not None:
                     got = (got[0], got[2], got[1])
+            if got is None and not_a_crossing(a, b):
+                raise NotACrossing
             return got
+
+        def not_a_crossing(a: ContinuationPoint, b: ContinuationPoint) -> bool:
+            """No exponent was seen to cross, Hill's set fails Liouville's check at one end
+            at least (its selection is in doubt there) and the orbit monodromy's test, exact
+            for the piecewise-linear law and free of any selection, keeps its sign: the
+            change is the selection's. (On the 10-inertia chain such a change was bisected
+            down to its jump by 20 full eigenproblems of 145 ms each, and then rejected.)"""
+            if all(f.liouville_error <= LIOUVILLE_TOL for f in (a.data, b.data)):
+                return False
+            test = _pd_test if pd else _ns_test
+            try:
+                g_a, g_b = (test(self.orbit_floquet(cp.y)) for cp in (a, b))
+            except (ValueError, np.linalg.LinAlgError):
+                return False
+            return bool(g_a * g_b > 0)
 
         return locator
 

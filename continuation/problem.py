@@ -135,6 +135,12 @@ class LocatorFailed(Exception):
     for the event's own test: the event is then located again with that test."""
 
 
+class NotACrossing(Exception):
+    """Raised by a locator (:class:`Event`) when an independent method shows that the sign
+    change between the two points is not a zero of the test (for Floquet multipliers, a change
+    of the selection of exponents): the event is not located and counts as unconfirmed."""
+
+
 #: given the two points around a sign change (their data the exact monitor's), a cheaper test
 #: with the same zero between them and its values there, or None (use the event's test)
 Locator = Callable[[ContinuationPoint, ContinuationPoint],
@@ -154,7 +160,9 @@ class Event:
         ``test`` between the two points but needs no monitor there (for a product of Floquet
         multipliers, the one multiplier that crosses, followed from a bracketing point); the
         located point still gets the monitor's data, which ``confirm`` reads. Where it raises
-        :class:`LocatorFailed` the event is located with ``test`` instead.
+        :class:`LocatorFailed` the event is located with ``test`` instead; where the locator
+        raises :class:`NotACrossing` the sign change is not located (it counts as unconfirmed,
+        as one that ``confirm`` rejects).
     """
 
     name: str

@@ -43,7 +43,8 @@ from .interrupts import checkpoint
 from .newton import newton
 from .problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED,
                       ContinuationOptions, ContinuationPoint, ContinuationProblem,
-                      ContinuationResult, Event, LocatedEvent, LocatorFailed, Stop)
+                      ContinuationResult, Event, LocatedEvent, LocatorFailed, NotACrossing,
+                      Stop)
 
 __all__ = ["PseudoArclength", "continuation", "branch_from", "fold_event",
            "ContinuationOptions", "ContinuationPoint", "ContinuationProblem",
@@ -348,7 +349,11 @@ class PseudoArclength:
             return float(ev.test(pt))
 
         found = None
-        cheap = ev.locator(a, b) if ev.locator is not None else None
+        try:
+            cheap = ev.locator(a, b) if ev.locator is not None else None
+        except NotACrossing:
+            result.unconfirmed[ev.name] = result.unconfirmed.get(ev.name, 0) + 1
+            return
         if cheap is not None:
             try:
                 found = self.locate(a, b, *cheap)

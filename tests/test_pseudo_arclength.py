@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from continuation.problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED, Event,
-                                  Stop)
+                                  NotACrossing, Stop)
 from continuation.pseudo_arclength import (ContinuationOptions, ContinuationProblem,
                                            PseudoArclength, branch_from, continuation,
                                            fold_event)
@@ -276,6 +276,30 @@ def test_monitor_events_confirm_and_stop():
                        if r.points[-1].y[0] > -0.5 else None)
     assert res.status == STOPPED and res.message == "past a = -0.5"
     assert all(p.y[0] <= -0.5 for p in res.points)
+
+
+def test_a_locator_that_rules_out_a_crossing_leaves_the_sign_change_unlocated():
+    """Event.locator raising NotACrossing: no trial point is corrected or monitored, nothing
+    is reported, and the change counts as unconfirmed; a locator returning None locates it
+    with the event's own test as before."""
+    a0 = real_roots(0.5)[0]
+    pb = problem(s_curve(), 0.5, 1.5)
+    calls = []
+
+    def monitor(pt):
+        calls.append(pt)
+        return float(pt.y[0])
+
+    def refuse(a, b):
+        raise NotACrossing
+
+    res = continuation(pb, np.array([a0, 0.5]), monitor=monitor,
+                       events=[Event("a=0", lambda pt: pt.data, locator=refuse)])
+    assert res.events == [] and res.unconfirmed == {"a=0": 1}
+    assert len(calls) == len(res.points)  # the recorded points only
+    res = continuation(pb, np.array([a0, 0.5]), monitor=lambda pt: float(pt.y[0]),
+                       events=[Event("a=0", lambda pt: pt.data, locator=lambda a, b: None)])
+    assert len(res.events) == 1 and abs(res.events[0].point.y[0]) < 1e-8
 
 
 def test_bounds_on_another_coordinate_and_the_lens():
