@@ -163,16 +163,23 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, flo
     loc = [k_loc * v for v in local]
 
     def jacobian_with(slope: ca.MX) -> ca.MX:
-        cols = [slope + loc[0] + k_glob * glob[(0, 0)], loc[1] + k_glob * glob[(0, 1)],
-                loc[2] + k_glob * glob[(0, 2)], loc[3] + k_glob * glob[(0, 3)], k_glob * wtot]
-        cols += [k_glob * glob[(m, p)] for m in (1, 2) for p in range(4)]
+        # per sample interval the weights pair (i, i), (i, i+1), (i+1, i), (i+1, i+1); with
+        # Gamma(tau_(i+1)) = Gamma(tau_i) R, sum_i v_i phi_(i+1) phi_(i+1)' = R' G(v) R is
+        # G(P' v), so the last pairing joins the first before the sums (10 Gram columns, not 13)
+        def joined(m: int, first: ca.MX) -> list[ca.MX]:
+            c = [first, loc[1] if m == 0 else 0, loc[2] if m == 0 else 0,
+                 loc[3] if m == 0 else 0]
+            c = [c[p] + k_glob * glob[(m, p)] for p in range(4)]
+            return [c[0] + ca.mtimes(P.T, c[3]), c[1], c[2]]
+
+        cols = joined(0, slope + loc[0]) + [k_glob * wtot] + joined(1, 0) + joined(2, 0)
         S = gram(H, N, ca.horzcat(*cols))
-        out = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2] + ca.mtimes(S[3], R))
-        Sw = S[4]
+        out = S[0] + ca.mtimes(S[1], R) + ca.mtimes(R.T, S[2])
+        Sw = S[3]
         out = out + ca.mtimes(Sw, D2d) + 2.0 * ca.mtimes([Dd.T, Sw, Dd]) + ca.mtimes(D2d.T, Sw)
         for m, left in ((0, 2.0 * Dd.T), (1, D2d.T)):
-            A, B, C, E = (S[5 + 4 * m + p] for p in range(4))
-            out = out + ca.mtimes(left, A + ca.mtimes(B, R) + ca.mtimes(R.T, C + ca.mtimes(E, R)))
+            A, B, C = (S[4 + 3 * m + p] for p in range(3))
+            out = out + ca.mtimes(left, A + ca.mtimes(B, R) + ca.mtimes(R.T, C))
         return out
 
     return term, jacobian_with
