@@ -70,8 +70,9 @@ def hill_eigen(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmon
     return lam, V[:m]
 
 
-def centring(V: np.ndarray, ndof: int, harmonics: int) -> np.ndarray:
-    """|m_bar| of every eigenvector column (the mean harmonic index in complex exponentials)."""
+def centring(V: np.ndarray, ndof: int, harmonics: int, signed: bool = False) -> np.ndarray:
+    """|m_bar| of every eigenvector column (the mean harmonic index in complex exponentials);
+    m_bar itself if ``signed``."""
     H = harmonics
     size = 2 * H + 1
     blocks = V.reshape(ndof, size, -1)
@@ -82,7 +83,8 @@ def centring(V: np.ndarray, ndof: int, harmonics: int) -> np.ndarray:
     zero = np.sum(np.abs(blocks[:, 0, :]) ** 2, axis=0)
     k = np.arange(1, H + 1)[:, None]
     total = zero + pos.sum(axis=0) + neg.sum(axis=0)
-    return np.abs(np.sum(k * (pos - neg), axis=0)) / np.where(total > 0, total, 1.0)
+    m_bar = np.sum(k * (pos - neg), axis=0) / np.where(total > 0, total, 1.0)
+    return m_bar if signed else np.abs(m_bar)
 
 
 def floquet(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
@@ -94,6 +96,14 @@ def floquet(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics
     """
     lam, V = hill_eigen(np.asarray(D0, float), np.asarray(D1, float), np.asarray(D2, float),
                         ndof, harmonics)
+    return select(lam, V, ndof, harmonics, nu, damping_trace)
+
+
+def select(lam: np.ndarray, V: np.ndarray, ndof: int, harmonics: int, nu: float,
+           damping_trace: float | None = None) -> FloquetResult:
+    """The selection of :func:`floquet` among the Hill eigenpairs (lam, displacement parts V)
+    given: all of them, or a conjugate-closed few known to contain the selected families
+    (:mod:`continuation.hill_tracking`)."""
     score = centring(V, ndof, harmonics)
     order = np.argsort(score, kind="stable")
     period = 2.0 * np.pi / nu

@@ -19,24 +19,36 @@ measured). The eigenvalue reached is an eigenvalue of the same matrices the full
 decomposes, so where the full selection would take the same families the two agree to
 rounding.
 
-The full selection is needed again (the tracker returns None) where following cannot stand in
-for it: Newton does not converge in a few iterations; a followed eigenvector is no longer the
-best-centred copy of its family (|m_bar| > 1/2, :func:`continuation.floquet.centring`: a copy
-one harmonic over is better centred, the one the selection takes); a real multiplier's
-exponent leaves its line Im = 0 or nu/2 (two real multipliers meeting) or a complex pair's
-comes close to one (a pair about to split); or Liouville's product of the followed multipliers
-misses exp(-tr(M^-1 C) T) by more than ten times the previous point's own error (which is the
-truncation's, 1e-6 to 1e-4 on Fig. 14's case at H 12) and 1e-3. The caller
-(:mod:`continuation.screen`) then runs the full method, which also catches a change of the
-selection itself: it runs wherever |mu| comes close to 1 and every time the largest |mu| has
-moved by ``drift``.
+A followed eigenvector that is no longer the best-centred copy of its family (|m_bar| > 1/2,
+:func:`continuation.floquet.centring`) is moved to the copy j = round(m_bar) harmonics over,
+the one the selection takes (:func:`shift_copy`, then Newton from it). A negative real
+multiplier's exponent sits on Im = nu/2, where its copy one harmonic over is its own conjugate,
+centred alike (|m_bar| = 1/2 up to the truncation): it passes up to ``HALF_LINE_CENTRING``.
+
+Where one DOF's two exponents cannot be followed one by one (two real multipliers about to
+meet, where Newton on one eigenvalue of a nearly double pair converges only linearly; a complex
+pair about to split), they are followed together as the two-dimensional invariant subspace
+they span (:func:`_pair`), and the full method's selection reads them.
+
+The full selection is needed again (the tracker returns None) where neither can stand in for
+it: Newton or the pair's iteration does not converge in a few iterations; a real multiplier's
+exponent leaves its line Im = 0 or nu/2, or a complex pair's comes close to one, and the pair's
+reading near Im = nu/2 is not one that every tolerance of the full selection agrees on; or
+Liouville's product of the followed multipliers misses exp(-tr(M^-1 C) T) by more than ten
+times the previous point's own error (which is the truncation's, 1e-6 to 1e-4 on Fig. 14's
+case at H 12) and 1e-3. Along Fig. 14's curve (Omega 0.2-1.5) this leaves 28 of 253 points
+to the full method at H 12, where the pair is not tried (``PAIR_FROM``), and 1 of 254 at H 24;
+Newton one by one as it was before left 62 of 253 at H 12 (tests/test_hill_tracking.py).
+The caller (:mod:`continuation.screen`) also runs the full method wherever |mu| comes close to 1 and
+every time the largest |mu| has moved by ``drift``, which catches a change of the selection
+itself.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .floquet import FloquetResult, centring
+from .floquet import FloquetResult, centring, select
 
 #: Newton iterations allowed per exponent
 MAX_ITERATIONS = 6
@@ -44,6 +56,16 @@ MAX_ITERATIONS = 6
 #: from it a complex pair's: the loosest reading of :func:`continuation.floquet.floquet`, so
 #: that none of its readings could take a followed pair for two real multipliers or back
 LINE_TOL = 3e-2
+#: Rayleigh-Ritz iterations allowed for a pair
+PAIR_ITERATIONS = 8
+#: the pair iteration only from this size of the Hill matrices on: below, the full eigenproblem
+#: costs less (Fig. 14's case, where following one by one failed: 1.5 against 0.95 ms at
+#: 25 rows, H 12; 1.9 against 4.5 ms at 49 rows, H 24)
+PAIR_FROM = 40
+#: the centring up to which a negative real multiplier's eigenvector passes (_best_centred)
+HALF_LINE_CENTRING = 0.55
+#: how much better centred a copy must be for a followed eigenvector to move to it
+RECENTRE_GAIN = 0.05
 
 
 def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
@@ -53,10 +75,21 @@ def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: 
     frequency ``nu``), or None where the full selection is needed (module docstring)."""
     if previous.eigenvalues is None or previous.vectors.shape[1] != 2 * ndof:
         return None
+    got = _one_by_one(D0, D1, D2, ndof, harmonics, nu, previous, damping_trace)
+    if got is None and ndof == 1 and D0.shape[0] >= PAIR_FROM:
+        got = _pair(D0, D1, D2, harmonics, nu, previous, damping_trace)
+    return got
+
+
+def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
+                nu: float, previous: FloquetResult, damping_trace: float | None
+                ) -> FloquetResult | None:
+    """Each exponent by :func:`follow_eigenpair` (a complex pair's second as the conjugate)."""
     period = 2.0 * np.pi / nu
     lams, vecs, exps = [], [], []
     followed: dict[complex, tuple[complex, np.ndarray]] = {}  # previous exponent -> (lam, v)
-    for lam, v, e_prev in zip(previous.eigenvalues, previous.vectors.T, previous.exponents):
+    for lam, v, e_prev, mu_prev in zip(previous.eigenvalues, previous.vectors.T,
+                                       previous.exponents, previous.multipliers):
         pair = followed.pop(complex(e_prev).conjugate(), None)
         if pair is not None:  # the conjugate of one followed already: its conjugate
             lam, v = pair[0].conjugate(), pair[1].conj()
@@ -65,13 +98,25 @@ def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: 
             if got is None:
                 return None
             lam, v = got
-            followed[complex(e_prev)] = got
+            m_bar = float(centring(v[:, None], ndof, harmonics, signed=True)[0])
+            j = int(round(m_bar))
+            if abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:
+                # a copy j harmonics over is now the better centred one, the one the
+                # selection takes: Newton from it (the shifted vector is exact but for the
+                # truncated orders)
+                got = follow_eigenpair(D0, D1, D2, lam + 1j * j * nu,
+                                       shift_copy(v, ndof, harmonics, j))
+                if got is None:
+                    return None
+                lam, v = got
+            followed[complex(e_prev)] = (lam, v)
         e = complex(lam.real, float(np.mod(lam.imag + 0.5 * nu, nu) - 0.5 * nu))
         half = 2.0 * e.imag / nu
         line = abs(half - round(half))
-        prev_half = 2.0 * e_prev.imag / nu
-        if prev_half == round(prev_half):  # a real multiplier: Im exactly 0 or nu/2
-            if line > LINE_TOL or abs(round(half)) != abs(round(prev_half)):
+        # a real multiplier before (its exponent on Im 0 or nu/2 of the previous point's nu,
+        # so read from the multiplier): it stays on the same line
+        if abs(mu_prev.imag) <= 1e-12 * abs(mu_prev):
+            if line > LINE_TOL or abs(round(half)) != int(mu_prev.real < 0):
                 return None
             e = complex(e.real, 0.5 * nu * round(half))
         elif line <= LINE_TOL:
@@ -81,19 +126,206 @@ def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: 
         exps.append(e)
     V = np.column_stack(vecs)
     score = centring(V, ndof, harmonics)
-    if np.any(score > 0.5):
-        return None
     exps = np.array(exps)
+    if not _best_centred(exps, score, nu):
+        return None
     error = float("nan")
     if damping_trace is not None:
         error = float(abs(np.sum(exps.real) + damping_trace) * period)
-        allowed = (previous.liouville_error if np.isfinite(previous.liouville_error) else 0.0)
-        if not error <= max(10.0 * allowed, 1e-3):
+        if not _liouville_holds(error, previous):
             return None
     mult = np.exp(exps * period)
     sort = np.argsort(-np.abs(mult), kind="stable")
     return FloquetResult(exps[sort], mult[sort], V[:, sort], score[sort], error,
                          "hill-tracked", np.array(lams)[sort])
+
+
+def _best_centred(exps: np.ndarray, score: np.ndarray, nu: float) -> bool:
+    """No copy of a followed eigenvector is better centred than it (|m_bar| <= 1/2), the
+    selection's criterion. A negative real multiplier's exponent (Im exactly nu/2) has the
+    copy one harmonic over in its conjugate, centred alike (|m_bar| = 1/2 up to the
+    truncation, 0.50003 on Fig. 14's case): either is the family, with the same multiplier,
+    so such an exponent passes up to ``HALF_LINE_CENTRING``."""
+    on_half = np.abs(np.abs(exps.imag) - 0.5 * nu) <= 1e-12 * nu
+    return bool(np.all(score <= np.where(on_half, HALF_LINE_CENTRING, 0.5)))
+
+
+def _liouville_holds(error: float, previous: FloquetResult) -> bool:
+    allowed = previous.liouville_error if np.isfinite(previous.liouville_error) else 0.0
+    return bool(error <= max(10.0 * allowed, 1e-3))
+
+
+def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: float,
+          previous: FloquetResult, damping_trace: float | None) -> FloquetResult | None:
+    """One DOF: both exponents at once, as the two-dimensional invariant subspace they span,
+    where following them one by one fails (module docstring). Each eigenpair is moved to its
+    copy next to the line of the previous exponents (Im 0, or nu/2 for negative real
+    multipliers), where the two lie close together whatever they do, and the subspace is
+    refined by Rayleigh-quotient iteration of each Ritz vector and Rayleigh-Ritz on the span of
+    the Ritz vectors and those steps (a projected quadratic problem of four columns).
+    Near Im 0 all of it is in real arithmetic, so real eigenvalues come out exactly real and a
+    complex pair exactly conjugate, as from the full eigenproblem. A Ritz vector that is not
+    the best-centred copy is moved as :func:`_one_by_one` does. The selection itself is the full
+    method's (continuation.floquet.select) on these eigenpairs and their conjugates; None if
+    the iteration stalls, finds one eigenpair twice, or the result fails the checks of
+    following one by one."""
+    e_prev = previous.exponents
+    half_line = bool(np.max(np.abs(e_prev.imag)) > 0.25 * nu)  # about Im = nu/2
+    lams, vecs = [], []
+    for lam, v in zip(previous.eigenvalues, previous.vectors.T):
+        lam = complex(lam)
+        j = -int(np.floor(lam.imag / nu)) if half_line else -int(round(lam.imag / nu))
+        lams.append(lam + 1j * j * nu)
+        vecs.append(shift_copy(v, 1, harmonics, j))
+    V = np.linalg.qr(np.column_stack(vecs) if half_line else
+                     _real_span(np.column_stack(vecs)))[0]
+    target = np.array(lams)
+    last = np.inf
+    for _ in range(PAIR_ITERATIONS):
+        theta, X = _ritz(D0, D1, D2, V, target)
+        if theta is None:
+            return None
+        res = max(float(np.abs(((t * t) * D2 + t * D1 + D0) @ x).max()) /
+                  (_scale(D0, D1, D2, abs(t)) * float(np.abs(x).max()))
+                  for t, x in zip(theta, X.T))
+        if res <= 1e-13:
+            break
+        if not res < 0.5 * last:
+            return None
+        last = res
+        # each Ritz vector's inverse iteration with its own Ritz value as the shift,
+        # Q(theta)^-1 Q'(theta) x (Rayleigh-quotient iteration), and Rayleigh-Ritz on the span
+        # of these and the Ritz vectors (a conjugate pair needs one solve, its span is real)
+        W = []
+        for t, x in zip(theta, X.T):
+            if not half_line and t.imag < 0:
+                continue
+            Q = (t * t) * D2 + t * D1 + D0
+            if not half_line and t.imag == 0:
+                Q, x, t = Q.real, x.real, t.real
+            try:
+                W.append(np.linalg.solve(Q, (D1 + 2.0 * t * D2) @ x))
+            except np.linalg.LinAlgError:
+                return None
+        W = np.column_stack(W)
+        # the new directions with the current Ritz vectors: near a collision the two solves
+        # point almost the same way, and the Ritz vectors keep the second direction
+        V = np.hstack([X, W]) if half_line else np.hstack([_real_span(X), _real_span(W)])
+        V = np.linalg.qr(V)[0]
+        target = theta
+    else:
+        return None
+    x0, x1 = (x / np.linalg.norm(x) for x in X.T)
+    if abs(theta[0] - theta[1]) <= 1e-9 * (abs(theta[0]) + nu) or abs(np.vdot(x0, x1)) > 1 - 1e-9:
+        return None  # one eigenpair found twice: not the pair
+    moved = False
+    for i, (t, x) in enumerate(zip(theta, X.T)):
+        m_bar = float(centring(x[:, None], 1, harmonics, signed=True)[0])
+        j = int(round(m_bar))
+        if abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:  # as following one by one does
+            got = follow_eigenpair(D0, D1, D2, t + 1j * j * nu, shift_copy(x, 1, harmonics, j))
+            if got is None:
+                return None
+            theta, X = theta.astype(complex), X.astype(complex)
+            theta[i], X[:, i] = got
+            moved = True
+    lam, vec = list(theta), list(X.T)
+    if half_line or moved:  # the conjugates too, as the full eigenproblem has them (once)
+        for t, x in zip(theta, X.T):
+            if min(abs(np.conj(t) - u) for u in lam) > 1e-10 * (abs(t) + nu):
+                lam.append(np.conj(t))
+                vec.append(x.conj())
+    lam, vec = np.array(lam, complex), np.column_stack(vec)
+    got = select(lam, vec, 1, harmonics, nu, damping_trace)
+    if got.exponents.size != 2 or not _best_centred(got.exponents, got.centring, nu):
+        return None
+    if half_line:
+        # the full selection reads eigenvalues near Im = nu/2 with several tolerances and lets
+        # Liouville's product decide; only where every reading agrees does this one stand:
+        # two negative real multipliers whose eigenvalues lie within the tightest tolerance of
+        # the line, or a complex pair farther from it than LINE_TOL
+        off = np.abs(2.0 * got.eigenvalues.imag / nu - np.round(2.0 * got.eigenvalues.imag / nu))
+        snapped = np.abs(np.abs(got.exponents.imag) - 0.5 * nu) <= 1e-12 * nu
+        if not ((np.all(snapped) and np.all(off <= 1e-3)) or
+                (not np.any(snapped) and np.all(off > LINE_TOL))):
+            return None
+    if damping_trace is not None and not _liouville_holds(got.liouville_error, previous):
+        return None
+    return FloquetResult(got.exponents, got.multipliers, got.vectors, got.centring,
+                         got.liouville_error, "hill-tracked", got.eigenvalues)
+
+
+def _real_span(W: np.ndarray) -> np.ndarray:
+    """Two real columns spanning the real span of two complex ones that are real or a
+    conjugate pair (a real invariant subspace)."""
+    if np.abs(W.imag).max() <= 1e-12 * max(np.abs(W).max(), 1e-300):
+        return W.real
+    k = int(np.argmax(np.abs(W.imag).max(axis=0)))
+    return np.column_stack([W[:, k].real, W[:, k].imag])
+
+
+def _ritz(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, V: np.ndarray, target: np.ndarray
+          ) -> tuple[np.ndarray | None, np.ndarray]:
+    """The two Ritz pairs of the quadratic problem on span(V) nearest ``target`` (in
+    conjugate pairs when V is real), with vectors V y."""
+    A2, A1, A0 = (V.conj().T @ D @ V for D in (D2, D1, D0))
+    try:
+        L = np.linalg.solve(A2, np.hstack([A0, A1]))
+    except np.linalg.LinAlgError:
+        return None, V
+    k = V.shape[1]
+    comp = np.block([[np.zeros((k, k)), np.eye(k)], [-L[:, :k], -L[:, k:]]])
+    theta, Y = np.linalg.eig(comp)
+    if np.isrealobj(V):
+        # conjugate-closed pairs of roots: two real ones, or one complex one and its conjugate
+        options = [(i, j) for i in range(2 * k) for j in range(i + 1, 2 * k)
+                   if (theta[i].imag == 0.0 and theta[j].imag == 0.0) or
+                   (theta[i].imag != 0.0 and abs(theta[j] - theta[i].conjugate()) <=
+                    1e-12 * abs(theta[i]))]
+    else:
+        options = [(i, j) for i in range(2 * k) for j in range(i + 1, 2 * k)]
+    if not options:
+        return None, V
+
+    def distance(pick: tuple[int, int]) -> float:
+        a, b = theta[list(pick)]
+        return min(abs(a - target[0]) + abs(b - target[1]),
+                   abs(a - target[1]) + abs(b - target[0]))
+
+    i, j = min(options, key=distance)
+    X = V @ Y[:k, [i, j]]
+    return theta[[i, j]], X / np.abs(X).max(axis=0)
+
+
+def _scale(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, size: float) -> float:
+    return float(np.abs(D0).sum(axis=1).max() + size * np.abs(D1).sum(axis=1).max()
+                 + size ** 2 * np.abs(D2).sum(axis=1).max())
+
+
+def shift_copy(v: np.ndarray, ndof: int, harmonics: int, j: int) -> np.ndarray:
+    """The eigenvector of the copy lambda + i j nu of the eigenpair (lambda, v): in complex
+    exponentials v'_m = v_(m+j), the orders beyond +-H dropped (real basis in and out)."""
+    H = harmonics
+    if j == 0:
+        return np.asarray(v, complex)
+    blocks = np.asarray(v, complex).reshape(ndof, 2 * H + 1)
+    c, s = blocks[:, 1::2], blocks[:, 2::2]
+    e = np.zeros((ndof, 2 * H + 1), complex)  # column m + H
+    e[:, H] = blocks[:, 0]
+    e[:, H + 1:] = 0.5 * (c - 1j * s)
+    e[:, H - 1::-1] = 0.5 * (c + 1j * s)
+    moved = np.zeros_like(e)
+    if abs(j) <= 2 * H:
+        if j > 0:
+            moved[:, :2 * H + 1 - j] = e[:, j:]
+        else:
+            moved[:, -j:] = e[:, :2 * H + 1 + j]
+    out = np.empty_like(blocks)
+    out[:, 0] = moved[:, H]
+    pos, neg = moved[:, H + 1:], moved[:, H - 1::-1]
+    out[:, 1::2] = pos + neg
+    out[:, 2::2] = 1j * (pos - neg)
+    return out.ravel()
 
 
 def follow_eigenpair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, lam: complex,
