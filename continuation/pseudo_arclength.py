@@ -12,14 +12,11 @@ Predictor: the unit tangent, the null vector of the augmented Jacobian J_z = dR/
 (Eq. 24), oriented to keep the direction of the previous one, so the path turns at folds
 without any special treatment. At the start it comes from a QR factorisation of J_z'; along the
 branch from the bordered system [J_z; t_prev] t = [0; 1], the same null vector at the cost of one
-LU (QR again if that system is singular). The prediction z + h t takes the second-order term
-(h^2 / 2) (t - t_prev) / |z - z_prev| too, the curvature of the last step (Fig. 14's default
-frequency response: 1715 residual evaluations for 373 points against 1930 for 400 with the
-tangent alone, the same special points to 4e-10 in Omega). Corrector: Newton on the bordered
-system [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the
-tangent), which passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose
-corrector of the former homotopy follower did the same job; on the homotopy of every test case
-this one needs no more evaluations, so one corrector stays.)
+LU (QR again if that system is singular). Corrector: Newton on the bordered system
+[R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent), which
+passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose corrector of the former
+homotopy follower did the same job; on the homotopy of every test case this one needs no more
+evaluations, so one corrector stays.)
 
 Step control: a step is rejected and retried shorter when the corrector fails, when it moved the
 point far from the prediction, or when the tangent turned by more than ``max_angle``; an accepted
@@ -175,14 +172,9 @@ class PseudoArclength:
         yield ContinuationPoint(y0.copy(), t.copy(), 0, norm0, s, Jz0 / self.scale)
         h = o.step if step is None else float(step)
         box = {j: (lo / self.scale[j], hi / self.scale[j]) for j, (lo, hi) in pb.bounds.items()}
-        bend = None
         while count < o.max_points:
             checkpoint()
             pred = z + h * t
-            if bend is not None and h * float(np.linalg.norm(bend)) <= o.max_angle:
-                # the second-order term from the last step's turn of the tangent (not across a
-                # corner, where the turn over a short step says nothing of the next one)
-                pred = pred + (0.5 * h * h) * bend
             trial = self.correct(pred, t)
             reason = ""
             if trial is None:
@@ -225,9 +217,7 @@ class PseudoArclength:
                     return
                 h = max(o.min_step, 0.5 * h)
                 continue
-            chord = float(np.linalg.norm(z_new - z))
-            s += chord
-            bend = (t_new - t) / chord
+            s += float(np.linalg.norm(z_new - z))
             z, t = z_new, t_new
             count += 1
             yield ContinuationPoint(z * self.scale, t.copy(), k, norm, s, Jz / self.scale)

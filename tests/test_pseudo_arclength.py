@@ -167,27 +167,6 @@ def circle(y):
     return np.array([a * a + (w - 1.0) ** 2 - 0.25]), np.array([[2.0 * a, 2.0 * (w - 1.0)]])
 
 
-def test_the_prediction_follows_the_curvature():
-    """On the circle of radius 1/2, each prediction after the second point carries the last
-    step's turn of the tangent: it lies within h^3 of the circle, where the tangent alone
-    misses by h^2 / (2 r) = h^2 (the step h held fixed at 0.05 by the options)."""
-    options = ContinuationOptions(step=0.05, min_step=0.05, max_step=0.05, max_points=40)
-    cont = PseudoArclength(problem(circle, 0.2, 1.8), options)
-    predictions = []
-    correct = cont.correct
-
-    def recording(z_pred, normal):
-        predictions.append(np.array(z_pred))
-        return correct(z_pred, normal)
-
-    cont.correct = recording
-    pts = list(cont.follow(np.array([0.5, 1.0])))
-    assert len(pts) == 40 and len(predictions) == 39
-    off = [abs(np.hypot(z[0], z[1] - 1.0) - 0.5) for z in predictions]
-    assert off[0] > 0.5 * 0.05 ** 2  # the first from the tangent alone: h^2 / (2 r) off
-    assert max(off[1:]) < 0.05 ** 3
-
-
 def test_closed_curve_stops_on_max_points():
     options = ContinuationOptions(max_points=150)
     cont, pts = run(circle, [0.5, 1.0], 0.2, 1.8, options=options)
