@@ -72,11 +72,11 @@ def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tupl
     the stable and over the unstable points so that both kinds are checked. The first point of a
     switched branch and the last of one that returned to its parent sit on the bifurcation,
     where the orbit is not isolated (two branches meet) and shooting may converge onto either:
-    they are left out. So are points whose largest |mu| is within NEAR_CRITICAL of 1 where their
-    group has others: no verdict is counted there, and at a fold the ODE's own fold lies a
-    truncation error away, so a fixed-frequency shooting may have no orbit to converge to
-    (Case 2's period-2 branch at H 12: at Omega 0.453963, |mu| 1.014, its mismatch stalls at
-    5e-6, while the points on either side of that fold converge)."""
+    they are left out. So is a point at a fold (Omega turns back between its neighbours) where
+    its group has others: the ODE's own fold lies a truncation error away, so a fixed-frequency
+    shooting may have no orbit there to converge to (Case 2's period-2 branch at H 12: at the
+    fold point Omega 0.453963 its mismatch stalls at 5e-6, while the points on either side
+    converge)."""
     per_branch = check_int("per_branch", per_branch, 1)
     out = []
     for bi, b in enumerate(response.branches):
@@ -88,10 +88,10 @@ def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tupl
         groups = [np.flatnonzero(flags == 1), np.flatnonzero(flags == 0),
                   np.flatnonzero(flags == -1)]
         groups = [g for g in groups if g.size]
-        top = np.array([np.inf if p.multipliers is None else float(np.abs(p.multipliers).max())
-                        for p in b.points])
-        groups = [g[np.abs(top[g] - 1.0) >= NEAR_CRITICAL] if
-                  np.any(np.abs(top[g] - 1.0) >= NEAR_CRITICAL) else g for g in groups]
+        step = np.diff(b.omega)
+        fold = np.zeros(len(b), bool)
+        fold[1:-1] = step[:-1] * step[1:] < 0
+        groups = [g[~fold[g]] if np.any(~fold[g]) else g for g in groups]
         chosen: set[int] = set()
         for g in groups:
             k = max(1, per_branch // len(groups))

@@ -37,8 +37,10 @@ reading near Im = nu/2 is not one that every tolerance of the full selection agr
 Liouville's product of the followed multipliers misses exp(-tr(M^-1 C) T) by more than ten
 times the previous point's own error (which is the truncation's, 1e-6 to 1e-4 on Fig. 14's
 case at H 12) and 1e-3. Along Fig. 14's curve (Omega 0.2-1.5) this leaves 28 of 253 points
-to the full method at H 12, where the pair is not tried (``PAIR_FROM``), and 1 of 254 at H 24;
-Newton one by one as it was before left 62 of 253 at H 12 (tests/test_hill_tracking.py).
+to the full method at H 12, where the pair is not tried (``PAIR_FROM``), and 1 of 254 at H 24,
+and 2 of 290 on Case 2's (0.2-1.6) at H 24, against 61, 60 and 35 for Newton one by one as it
+was before; the multipliers are the full method's to 9e-11, 3e-10 and 5e-10, as before
+(tests/test_hill_tracking.py).
 The caller (:mod:`continuation.screen`) also runs the full method wherever |mu| comes close to 1 and
 every time the largest |mu| has moved by ``drift``, which catches a change of the selection
 itself.

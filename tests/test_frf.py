@@ -14,7 +14,7 @@ import pytest
 from clearance_hbm.branch import FOLD, PERIOD_DOUBLING
 from clearance_hbm.frf import FRFOptions, frequency_response
 from clearance_hbm.results_io import load_response, save_response
-from clearance_hbm.validate import NEAR_CRITICAL, sample_points, validate_response
+from clearance_hbm.validate import sample_points, validate_response
 from continuation.pseudo_arclength import ContinuationOptions
 from formulation.cases import case2, fig12, fig14
 from formulation.errors import InputError
@@ -153,16 +153,16 @@ def case2_validation(case2_curve):
     return validate_response(response, per_branch=6)
 
 
-def test_validation_passes_over_points_next_to_a_critical_multiplier(case2_curve):
-    """Case 2's period-2 branch has a fold at Omega 0.453963 (|mu| 1.014), where shooting at
-    fixed frequency finds no orbit; the sampler takes the stable and unstable points away from
-    |mu| = 1 (where no verdict would be counted anyway)."""
+def test_validation_passes_over_fold_points(case2_curve):
+    """Case 2's period-2 branch has a point at its fold at Omega 0.453963, where shooting at
+    fixed frequency finds no orbit (its mismatch stalls at 5e-6); the sampler takes none at a
+    turn of Omega."""
     response, _ = case2_curve
     picks = sample_points(response, 6)
     assert len(picks) >= 12
     for bi, i in picks:
-        top = float(np.abs(response.branches[bi].points[i].multipliers).max())
-        assert abs(top - 1.0) >= NEAR_CRITICAL
+        w = response.branches[bi].omega
+        assert not 0 < i < w.size - 1 or (w[i] - w[i - 1]) * (w[i + 1] - w[i]) > 0
 
 
 def test_case2_stability_agrees_with_shooting(case2_validation):
