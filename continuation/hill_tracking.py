@@ -277,6 +277,8 @@ def _ritz(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, V: np.ndarray, target:
         return None, V
     k = V.shape[1]
     comp = np.block([[np.zeros((k, k)), np.eye(k)], [-L[:, :k], -L[:, k:]]])
+    if not np.all(np.isfinite(comp)):
+        return None, V
     theta, Y = np.linalg.eig(comp)
     if np.isrealobj(V):
         # conjugate-closed pairs of roots: two real ones, or one complex one and its conjugate

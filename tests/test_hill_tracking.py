@@ -96,3 +96,15 @@ def test_a_copy_moves_the_weight_by_whole_harmonics(H, j, seed):
     moved = tracking.shift_copy(v, 1, H, j)
     assert centring(moved[:, None], 1, H, signed=True)[0] == pytest.approx(m0 - j, abs=1e-12)
     assert np.allclose(tracking.shift_copy(moved, 1, H, -j), v, atol=1e-14)
+
+
+def test_matrices_that_are_not_finite_give_none_not_an_exception():
+    """The tracker is a cheap stand-in: where it cannot follow (here Hill matrices that are not
+    finite) it says so, and the full method runs."""
+    m = 25
+    D2, D1, D0 = np.eye(m), 0.05 * np.eye(m), np.eye(m)
+    previous = floquet(D0, D1, D2, 1, 12, 1.0, 0.05)
+    with np.errstate(all="ignore"):
+        for bad in (np.full((m, m), np.nan), np.full((m, m), np.inf)):
+            assert tracking.track(bad, D1, D2, 1, 12, 1.0, previous, 0.05) is None
+            assert tracking._pair(bad, D1, D2, 12, 1.0, previous, 0.05) is None
