@@ -15,10 +15,12 @@ order through it as through the dense product.
 
 Why: the Jacobian's Gram sums (:func:`formulation.aft.gram`, 13 columns) were three quarters
 of an evaluation of R and its Jacobian, and CasADi's product of a dense constant with an
-expression has no BLAS behind it. Folded, one evaluation of R with its Jacobian takes 0.127
+expression has no BLAS behind it. Folded, one evaluation of R with its Jacobian took 0.127
 against 0.211 ms at H 12 / N 256, 0.48 against 0.90 ms at H 24 / N 512, 2.06 against 3.97 ms at
-H 48 / N 1024 and 0.62 against 0.90 ms on the 10-inertia chain (benchmarks/bench_evaluation.py
-against the previous main, same values to 1e-12).
+H 48 / N 1024 and 0.62 against 0.90 ms on the 10-inertia chain; with the Gram sums in ten
+columns instead of thirteen (formulation.aft) 0.135 against 0.270, 0.46 against 0.94, 1.79
+against 4.06 and 0.58 against 0.86 ms (benchmarks/bench_evaluation.py against the previous
+main, 4b4e6e2, same values to 1e-12).
 
 ``rows`` lists (order, kind) pairs, kind 0 for cos and 1 for sin; :func:`basis_rows` gives the
 order of :func:`formulation.fourier.basis`'s columns.
