@@ -72,11 +72,7 @@ def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tupl
     the stable and over the unstable points so that both kinds are checked. The first point of a
     switched branch and the last of one that returned to its parent sit on the bifurcation,
     where the orbit is not isolated (two branches meet) and shooting may converge onto either:
-    they are left out. So is a point at a fold (Omega turns back between its neighbours) where
-    its group has others: the ODE's own fold lies a truncation error away, so a fixed-frequency
-    shooting may have no orbit there to converge to (Case 2's period-2 branch at H 12: at the
-    fold point Omega 0.453963 its mismatch stalls at 5e-6, while the points on either side
-    converge)."""
+    they are left out."""
     per_branch = check_int("per_branch", per_branch, 1)
     out = []
     for bi, b in enumerate(response.branches):
@@ -88,10 +84,6 @@ def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tupl
         groups = [np.flatnonzero(flags == 1), np.flatnonzero(flags == 0),
                   np.flatnonzero(flags == -1)]
         groups = [g for g in groups if g.size]
-        step = np.diff(b.omega)
-        fold = np.zeros(len(b), bool)
-        fold[1:-1] = step[:-1] * step[1:] < 0
-        groups = [g[~fold[g]] if np.any(~fold[g]) else g for g in groups]
         chosen: set[int] = set()
         for g in groups:
             k = max(1, per_branch // len(groups))
@@ -114,8 +106,24 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
     for bi, i in (sample_points(response, per_branch) if points is None else points):
         b = response.branches[bi]
         sol = b.solution(i)
-        s = sol.summary()
         res = shoot(response.model, sol.omega, sol.state(0.0), b.q, 0.0, options)
+        note = ""
+        if not res.converged and _at_fold(b.omega, i):
+            # at a fold the ODE's own fold lies a truncation error away, so a shooting at this
+            # fixed frequency may have no orbit to converge to: a neighbour off the fold is
+            # checked instead, and the row says so (Case 2's curve at H 12 has such a point at
+            # Omega 0.23785, whose mismatch stalls at 1.2e-4 while its neighbours converge)
+            for j in (i - 1, i + 1):
+                if 0 <= j < len(b) and not _at_fold(b.omega, j):
+                    other = b.solution(j)
+                    again = shoot(response.model, other.omega, other.state(0.0), b.q, 0.0,
+                                  options)
+                    if again.converged:
+                        note = (f"point {i} at a fold (Omega {sol.omega / w_r:.6g}): shooting "
+                                f"found no orbit there ({res.message}); its neighbour checked")
+                        i, sol, res = j, other, again
+                        break
+        s = sol.summary()
         pt = b.points[i]
         hill = None if pt.multipliers is None else float(np.abs(pt.multipliers).max())
         mono = res.max_multiplier
@@ -125,8 +133,13 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
             b.index, b.q, i, sol.omega, sol.omega / w_r, s.max, s.min, s.mean,
             res.summary.max, res.summary.min, res.summary.mean, hill, mono, pt.stable,
             bool(res.stable), bool(res.converged), bool(near),
-            "" if res.converged else res.message))
+            note if res.converged else res.message))
     return rows
+
+
+def _at_fold(omega: np.ndarray, i: int) -> bool:
+    """Omega turns back at point i (between its two neighbours)."""
+    return 0 < i < omega.size - 1 and (omega[i] - omega[i - 1]) * (omega[i + 1] - omega[i]) < 0
 
 
 def format_table(rows: list[ValidationRow], tol: float) -> str:
@@ -145,6 +158,8 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
             verdict = "FAIL (shooting did not converge)"
         if r.near_critical:
             verdict = ("ok" if ok else "off") + " (near critical, not counted)"
+        if r.converged and r.message:  # a neighbour of a fold point checked instead of it
+            verdict += " (next to the fold point: shooting found no orbit at the fold)"
         hm = "-" if r.hill_max_multiplier is None else f"{r.hill_max_multiplier:9.4f}"
         lines.append(f"{r.branch:>6} {r.q:>2} {r.Omega:9.5f} {r.hbm_max:10.6f} "
                      f"{r.shoot_max:10.6f} {r.hbm_min:10.6f} {r.shoot_min:10.6f} "

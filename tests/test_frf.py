@@ -14,7 +14,7 @@ import pytest
 from clearance_hbm.branch import FOLD, PERIOD_DOUBLING
 from clearance_hbm.frf import FRFOptions, frequency_response
 from clearance_hbm.results_io import load_response, save_response
-from clearance_hbm.validate import sample_points, validate_response
+from clearance_hbm.validate import format_table, sample_points, validate_response
 from continuation.pseudo_arclength import ContinuationOptions
 from formulation.cases import case2, fig12, fig14
 from formulation.errors import InputError
@@ -153,16 +153,24 @@ def case2_validation(case2_curve):
     return validate_response(response, per_branch=6)
 
 
-def test_validation_passes_over_fold_points(case2_curve):
-    """Case 2's period-2 branch has a point at its fold at Omega 0.453963, where shooting at
-    fixed frequency finds no orbit (its mismatch stalls at 5e-6); the sampler takes none at a
-    turn of Omega."""
+def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
+    """Case 2's curve at H 12 has a point at the fold at Omega 0.23785 where shooting at fixed
+    frequency finds no orbit (its mismatch stalls at 1.2e-4): validate checks the neighbour
+    off the fold instead and says so; a fold point where shooting converges is checked itself
+    (the overhang's at Omega 0.24237, 2.5e-4 off by truncation, the README's FAIL)."""
     response, _ = case2_curve
-    picks = sample_points(response, 6)
-    assert len(picks) >= 12
-    for bi, i in picks:
-        w = response.branches[bi].omega
-        assert not 0 < i < w.size - 1 or (w[i] - w[i - 1]) * (w[i + 1] - w[i]) > 0
+    w = response.branches[0].omega / response.reference_frequency
+    turns = [i for i in range(1, w.size - 1) if (w[i] - w[i - 1]) * (w[i + 1] - w[i]) < 0]
+    fold = min(turns, key=lambda i: abs(w[i] - 0.23785))
+    row = validate_response(response, points=[(0, fold)])[0]
+    assert row.converged and row.index in (fold - 1, fold + 1)
+    assert f"point {fold} at a fold" in row.message and row.error < 1e-4
+    overhang = min(turns, key=lambda i: abs(w[i] - 0.24237))
+    row = validate_response(response, points=[(0, overhang)])[0]
+    assert row.converged and row.index == overhang and row.message == ""
+    assert 2e-4 < row.error < 3e-4
+    assert "next to the fold point" in format_table(
+        validate_response(response, points=[(0, fold)]), 1e-4)
 
 
 def test_case2_stability_agrees_with_shooting(case2_validation):
