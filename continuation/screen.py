@@ -21,7 +21,13 @@ cannot be on the other side of 1 from the exact one there:
   ``signature`` (for the orbit monodromy, how many transition crossings the orbit has) is the
   check's: the two methods disagree most where the orbit's contacts appear or vanish (a
   shallow contact of a stiff stop is where the orbit monodromy is off, because the truncated
-  series' contact times are), so every such change is checked.
+  series' contact times are), so every such change is checked. Where the checks keep finding
+  the cheap result equal to the exact one (d <= ``same``: the tracker follows the exact
+  method's own eigenvalues), this drift doubles after each such check up to ``max_drift``,
+  and it is ``drift`` again after any other check (Fig. 14's default frequency response at
+  H 24: 62 drift checks became 18 and 104 full eigenproblems 64, with the same verdicts and
+  special points against the full method at every point on Case 2, Fig. 14 and Fig. 12 at
+  H 12 and H 24).
 
 Everywhere else the exact method runs, becomes the new check and its result is the point's,
 unless it fails its own consistency check (``reliable``; for Hill's method, Liouville's product
@@ -42,7 +48,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Hashable
 
-from formulation.errors import check_positive
+from formulation.errors import InputError, check_positive
 
 from .problem import ContinuationPoint
 
@@ -54,7 +60,8 @@ class ScreenOptions:
     """margin : the cheap result stands only if its max |mu| is farther than margin + 3 d from
         1 (d the last check's difference). agreement : a check differing by more turns the
         screen off until a check agrees again. drift : a check once the cheap max |mu| has
-        moved this far from the last check's.
+        moved this far from the last check's; max_drift : how far that grows (doubling) while
+        the checks find the cheap result within ``same`` of the exact one.
 
     The defaults were set on the frequency responses of Case 2, Fig. 14 and Fig. 12 (H 12 and
     24), NLvib's example 03 at H 21 and the 10-inertia chain: with them every verdict where
@@ -66,10 +73,15 @@ class ScreenOptions:
     margin: float = 0.01
     agreement: float = 0.01
     drift: float = 0.1
+    max_drift: float = 0.4
+    same: float = 1e-8
 
     def __post_init__(self) -> None:
-        for name in ("margin", "agreement", "drift"):
+        for name in ("margin", "agreement", "drift", "max_drift", "same"):
             check_positive(name, getattr(self, name))
+        if self.max_drift < self.drift:
+            raise InputError(f"max_drift must be >= drift (got {self.max_drift:g} < "
+                             f"{self.drift:g})")
 
 
 class Screen:
@@ -94,6 +106,7 @@ class Screen:
         self._skip = 0
         self._quiet_backoff = 1  # points without checks after inconsistent exact results
         self._quiet = 0
+        self._drift = options.drift  # the drift that calls the next check
 
     def __call__(self, cp: ContinuationPoint) -> Any:
         if self._skip > 0:
@@ -128,7 +141,7 @@ class Screen:
             top0, d, sig0 = self._check
             why = "disagreement" if d > o.agreement else \
                 "near 1" if abs(top - 1.0) <= o.margin + 3.0 * d else \
-                "drift" if abs(top - top0) > o.drift else \
+                "drift" if abs(top - top0) > self._drift else \
                 "signature" if sig != sig0 else ""
             if not why:
                 return cheap
@@ -144,6 +157,9 @@ class Screen:
         self._quiet_backoff = 1
         d = abs(float(exact.max_abs) - top)
         self._check = (top, d, sig)
+        # a check that found the cheap result equal to the exact one (the cheap method follows
+        # the exact method's own eigenvalues) spaces the next drift check twice as far
+        self._drift = min(2.0 * self._drift, o.max_drift) if d <= o.same else o.drift
         self._backoff = min(2 * self._backoff, 16) if d > o.agreement else 1
         self._skip = self._backoff - 1 if d > o.agreement else 0
         return exact

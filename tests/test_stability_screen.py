@@ -60,6 +60,29 @@ def test_screen_runs_the_exact_method_only_where_it_must():
     assert (s.cheap_count, s.exact_count) == (7, 4)
 
 
+def test_drift_checks_spread_out_while_the_cheap_method_is_the_exact_one():
+    """max |mu| falling by 0.03 a point from 0.9: where every check finds the cheap result
+    equal to the exact one (a tracker following the exact method's eigenvalues), the drift
+    that calls the next check doubles from 0.1 to 0.4; where the checks differ by 1e-3 (a
+    different method that agrees), it stays 0.1."""
+    tops = [0.9 - 0.03 * i for i in range(24)]
+
+    def checks(offset):
+        cheap = [_result(t, "cheap") for t in tops]
+        fake = _Fake(cheap, [_result(t + offset, "exact") for t in tops])
+        s = fake.screen()
+        for i in range(len(tops)):
+            s(_cp(i))
+        return fake.calls
+
+    # each check agrees to rounding, the first too: beyond 0.2 after it (point 7), then
+    # beyond 0.4 (point 21)
+    assert checks(0.0) == [0, 7, 21]
+    assert checks(1e-3) == [0, 4, 8, 12, 16, 20]
+    with pytest.raises(InputError):
+        ScreenOptions(drift=0.2, max_drift=0.1)
+
+
 def test_screen_turns_off_where_the_methods_disagree():
     cheap = [_result(0.5, "cheap")] * 4
     exact = [_result(0.8, "exact"), _result(0.5005, "exact"), _result(0.5, "exact"),
