@@ -23,7 +23,7 @@ RUN = r"""
 import json, sys, time
 import numpy as np
 from threadpoolctl import threadpool_limits
-from clearance_hbm.frf import FRFOptions, HBProblem, _Tracer, frequency_response
+from clearance_hbm.frf import FRFOptions, frequency_response
 from continuation.hill_tracking import track
 from continuation.floquet import floquet
 from formulation.cases import get_case
@@ -34,9 +34,14 @@ w = model.reference_frequency()
 st = HBSettings(H, 256 * H // 12)
 b = frequency_response(model, lo * w, hi * w, st,
                        FRFOptions(stability=False, branch_switching=False)).branches[0]
-tr = _Tracer(HBProblem(model), st, FRFOptions(), np.ones(1), (lo * w, hi * w), 1.0)
+try:  # the baseline's tree may not have it
+    from clearance_hbm.stability import hill_matrices
+    mats = [hill_matrices(b.solution(i)) for i in range(len(b))]
+except ImportError:
+    from clearance_hbm.frf import HBProblem, _Tracer
+    tr = _Tracer(HBProblem(model), st, FRFOptions(), np.ones(1), (lo * w, hi * w), 1.0)
+    mats = [tr.hill_matrices(np.append(p.coefficients.ravel(), p.omega)) for p in b.points]
 threadpool_limits(1)  # as the frequency response runs them (FRFOptions.blas_threads)
-mats = [tr.hill_matrices(np.append(p.coefficients.ravel(), p.omega)) for p in b.points]
 t = time.perf_counter()
 full = [floquet(D0, D1, D2, 1, H, nu, trace) for D0, D1, D2, nu, trace in mats]
 t_full = (time.perf_counter() - t) / len(mats)

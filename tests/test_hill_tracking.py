@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import continuation.hill_tracking as tracking
-from clearance_hbm.frf import FRFOptions, HBProblem, _Tracer, frequency_response
+from clearance_hbm.frf import FRFOptions, frequency_response
+from clearance_hbm.stability import hill_matrices
 from continuation.floquet import centring, floquet
 from formulation.cases import get_case
 from formulation.residual import HBSettings
@@ -21,10 +22,9 @@ def _along(case: str, lo: float, hi: float, H: int):
     settings = HBSettings(H, 256 * H // 12)
     branch = frequency_response(model, lo * w, hi * w, settings,
                                 FRFOptions(stability=False, branch_switching=False)).branches[0]
-    tracer = _Tracer(HBProblem(model), settings, FRFOptions(), np.ones(1), (lo * w, hi * w), 1.0)
     previous, out = None, []
-    for p in branch.points:
-        D0, D1, D2, nu, trace = tracer.hill_matrices(np.append(p.coefficients.ravel(), p.omega))
+    for i in range(len(branch)):
+        D0, D1, D2, nu, trace = hill_matrices(branch.solution(i))
         full = floquet(D0, D1, D2, 1, H, nu, trace)
         got = None if previous is None else \
             tracking.track(D0, D1, D2, 1, H, nu, previous, trace)
@@ -66,10 +66,9 @@ def test_the_pair_iteration_rescues_what_newton_one_by_one_cannot():
     settings = HBSettings(12, 256)
     branch = frequency_response(model, 0.2 * w, 1.5 * w, settings,
                                 FRFOptions(stability=False, branch_switching=False)).branches[0]
-    tracer = _Tracer(HBProblem(model), settings, FRFOptions(), np.ones(1), (0.2 * w, 1.5 * w), 1.0)
     previous, failed, rescued = None, 0, 0
-    for p in branch.points:
-        D0, D1, D2, nu, trace = tracer.hill_matrices(np.append(p.coefficients.ravel(), p.omega))
+    for i in range(len(branch)):
+        D0, D1, D2, nu, trace = hill_matrices(branch.solution(i))
         full = floquet(D0, D1, D2, 1, 12, nu, trace)
         if previous is not None and \
                 tracking._one_by_one(D0, D1, D2, 1, 12, nu, previous, trace) is None:
