@@ -99,19 +99,11 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
             got = follow_eigenpair(D0, D1, D2, complex(lam), v)
             if got is None:
                 return None
+            got = _recentred(D0, D1, D2, ndof, harmonics, nu, *got)
+            if got is None:
+                return None
             lam, v = got
-            m_bar = float(centring(v[:, None], ndof, harmonics, signed=True)[0])
-            j = int(round(m_bar))
-            if abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:
-                # a copy j harmonics over is now the better centred one, the one the
-                # selection takes: Newton from it (the shifted vector is exact but for the
-                # truncated orders)
-                got = follow_eigenpair(D0, D1, D2, lam + 1j * j * nu,
-                                       shift_copy(v, ndof, harmonics, j))
-                if got is None:
-                    return None
-                lam, v = got
-            followed[complex(e_prev)] = (lam, v)
+            followed[complex(e_prev)] = got
         e = complex(lam.real, float(np.mod(lam.imag + 0.5 * nu, nu) - 0.5 * nu))
         half = 2.0 * e.imag / nu
         line = abs(half - round(half))
@@ -142,14 +134,30 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
                          "hill-tracked", np.array(lams)[sort])
 
 
+def _recentred(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
+               nu: float, lam: complex, v: np.ndarray) -> tuple[complex, np.ndarray] | None:
+    """(lam, v) itself, or, where a copy j harmonics over is better centred by more than
+    RECENTRE_GAIN (the one the selection takes), that copy by Newton from its shifted vector
+    (exact but for the truncated orders); None if Newton fails."""
+    m_bar = float(centring(v[:, None], ndof, harmonics, signed=True)[0])
+    j = int(round(m_bar))
+    if not abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:
+        return lam, v
+    return follow_eigenpair(D0, D1, D2, lam + 1j * j * nu, shift_copy(v, ndof, harmonics, j))
+
+
+def _on_half_line(exps: np.ndarray, nu: float) -> np.ndarray:
+    """Exponents put on Im = +-nu/2 (negative real multipliers) by the selection."""
+    return np.abs(np.abs(exps.imag) - 0.5 * nu) <= 1e-12 * nu
+
+
 def _best_centred(exps: np.ndarray, score: np.ndarray, nu: float) -> bool:
     """No copy of a followed eigenvector is better centred than it (|m_bar| <= 1/2), the
     selection's criterion. A negative real multiplier's exponent (Im exactly nu/2) has the
     copy one harmonic over in its conjugate, centred alike (|m_bar| = 1/2 up to the
     truncation, 0.50003 on Fig. 14's case): either is the family, with the same multiplier,
     so such an exponent passes up to ``HALF_LINE_CENTRING``."""
-    on_half = np.abs(np.abs(exps.imag) - 0.5 * nu) <= 1e-12 * nu
-    return bool(np.all(score <= np.where(on_half, HALF_LINE_CENTRING, 0.5)))
+    return bool(np.all(score <= np.where(_on_half_line(exps, nu), HALF_LINE_CENTRING, 0.5)))
 
 
 def _liouville_holds(error: float, previous: FloquetResult) -> bool:
@@ -222,12 +230,10 @@ def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: fl
         return None  # one eigenpair found twice: not the pair
     moved = False
     for i, (t, x) in enumerate(zip(theta, X.T)):
-        m_bar = float(centring(x[:, None], 1, harmonics, signed=True)[0])
-        j = int(round(m_bar))
-        if abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:  # as following one by one does
-            got = follow_eigenpair(D0, D1, D2, t + 1j * j * nu, shift_copy(x, 1, harmonics, j))
-            if got is None:
-                return None
+        got = _recentred(D0, D1, D2, 1, harmonics, nu, complex(t), x)
+        if got is None:
+            return None
+        if got[0] != t:  # moved to a better-centred copy
             theta, X = theta.astype(complex), X.astype(complex)
             theta[i], X[:, i] = got
             moved = True
@@ -247,7 +253,7 @@ def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: fl
         # two negative real multipliers whose eigenvalues lie within the tightest tolerance of
         # the line, or a complex pair farther from it than LINE_TOL
         off = np.abs(2.0 * got.eigenvalues.imag / nu - np.round(2.0 * got.eigenvalues.imag / nu))
-        snapped = np.abs(np.abs(got.exponents.imag) - 0.5 * nu) <= 1e-12 * nu
+        snapped = _on_half_line(got.exponents, nu)
         if not ((np.all(snapped) and np.all(off <= 1e-3)) or
                 (not np.any(snapped) and np.all(off > LINE_TOL))):
             return None
@@ -302,6 +308,7 @@ def _ritz(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, V: np.ndarray, target:
 
 
 def _scale(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, size: float) -> float:
+    """A bound of |Q(lambda)| (row sums) at |lambda| = size, for relative residuals."""
     return float(np.abs(D0).sum(axis=1).max() + size * np.abs(D1).sum(axis=1).max()
                  + size ** 2 * np.abs(D2).sum(axis=1).max())
 
@@ -339,8 +346,7 @@ def follow_eigenpair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, lam: comple
     m = D0.shape[0]
     c = v / np.vdot(v, v)
     x = v.astype(complex)
-    scale = float(np.abs(D0).sum(axis=1).max() + abs(lam) * np.abs(D1).sum(axis=1).max()
-                  + abs(lam) ** 2 * np.abs(D2).sum(axis=1).max())
+    scale = _scale(D0, D1, D2, abs(lam))
     J = np.empty((m + 1, m + 1), complex)
     J[m, :m] = c.conj()
     J[m, m] = 0.0

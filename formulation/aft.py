@@ -49,7 +49,7 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
         u = ca.MX.sym("u", fourier.size(H))
         alpha, bp, bm = ca.MX.sym("alpha"), ca.MX.sym("b_plus"), ca.MX.sym("b_minus")
         x = synthesis(H, N, u)
-        g = _weights(H, N) * analysis(H, N, clearance.force(x, alpha, bp, bm))
+        g = ca.DM(fourier.weights(H, N)) * analysis(H, N, clearance.force(x, alpha, bp, bm))
         levels = _levels(side, bp, bm)
         if correct:
             kink, dkink = _kink_terms(u, x, alpha, levels, H, N, jacobian)
@@ -151,7 +151,7 @@ def _kink_terms(u: ca.MX, x: ca.MX, alpha: ca.MX, levels: tuple[tuple[ca.MX, flo
                 glob[(m, 3)] = glob[(m, 3)] + Qn * db * th_n
     k_loc = (1.0 - alpha) * 0.5 * h
     k_glob = -(1.0 - alpha) * h / 12.0
-    W = _weights(H, N)
+    W = ca.DM(fourier.weights(H, N))
     integral = analysis(H, N, qs[0]) + 2.0 * ca.mtimes(Dd.T, analysis(H, N, qs[1])) \
         + ca.mtimes(D2d.T, analysis(H, N, qs[2]))
     # Gamma(tau_(i+1))' e2_i is the analysis of e2 moved one sample on
@@ -195,13 +195,6 @@ def analysis(H: int, N: int, v: ca.MX) -> ca.MX:
     return trig_sums(basis_rows(H), N, v)
 
 
-def _weights(H: int, N: int) -> ca.DM:
-    """The diagonal of W in Gamma^+ = W Gamma' (Eq. 13): 1/N, then 2/N."""
-    w = np.full(fourier.size(H), 2.0 / N)
-    w[0] = 1.0 / N
-    return ca.DM(w)
-
-
 def shift_matrix(H: int, N: int) -> np.ndarray:
     """R with basis(tau + h) = basis(tau) R, h = 2 pi / N: the rotation of every harmonic."""
     R = np.zeros((fourier.size(H), fourier.size(H)))
@@ -224,8 +217,7 @@ def gram(H: int, N: int, V: ca.MX) -> list[ca.MX]:
     map places the sums."""
     if (H, N) not in _GRAM:
         size = fourier.size(H)
-        w = np.full(size, 2.0 / N)
-        w[0] = 1.0 / N
+        w = fourier.weights(H, N)
         rows, cols, vals = [], [], []
 
         def harmonic(j: int) -> tuple[int, int]:  # (order, 0 for cos / 1 for sin)

@@ -42,6 +42,13 @@ def basis(harmonics: int, tau: np.ndarray) -> np.ndarray:
     return G
 
 
+def weights(harmonics: int, samples: int) -> np.ndarray:
+    """The diagonal of (Gamma' Gamma)^-1 on equispaced samples: 1/N, then 2/N (Eq. 13)."""
+    w = np.full(size(harmonics), 2.0 / samples)
+    w[0] = 1.0 / samples
+    return w
+
+
 @lru_cache(maxsize=32)
 def collocation(harmonics: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """(Gamma, Gamma^+) on N equispaced samples; Gamma^+ = (Gamma' Gamma)^-1 Gamma' (Eq. 13).
@@ -50,9 +57,7 @@ def collocation(harmonics: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
     pseudo-inverse is a scaled transpose (the DFT) and needs no factorisation.
     """
     G = basis(harmonics, sample_times(samples))
-    w = np.full(size(harmonics), 2.0 / samples)
-    w[0] = 1.0 / samples
-    Gp = w[:, None] * G.T
+    Gp = weights(harmonics, samples)[:, None] * G.T
     G.setflags(write=False)
     Gp.setflags(write=False)
     return G, Gp
