@@ -107,8 +107,10 @@ class Screen:
         self._quiet_backoff = 1  # points without checks after inconsistent exact results
         self._quiet = 0
         self._drift = options.drift  # the drift that calls the next check
+        self._cheap_events = False  # exact() has fallen back to the cheap result (exact())
 
     def __call__(self, cp: ContinuationPoint) -> Any:
+        self._cheap_events = False
         if self._skip > 0:
             # the methods disagreed at the last checks: the exact method alone, the cheap one
             # tried again after 1, 2, 4, ... 16 points (where they disagree along a whole
@@ -165,8 +167,26 @@ class Screen:
         return exact
 
     def exact(self, cp: ContinuationPoint) -> Any:
-        """The exact result at cp: its data if that is one already, else computed."""
+        """The result that decides an event at cp: its data if that is exact already, else the
+        exact method's; where that fails its consistency check, the cheap result instead (an
+        exact result that is not to be trusted must not overrule one that holds its check: on
+        the 10-inertia chain at H 12 Hill's selection, off Liouville's product, hid a period
+        doubling that shooting confirms and the orbit monodromy finds). Once an end of a sign
+        change has had that fallback, the event's trial points take the cheap result without
+        trying the exact method again (``_cheap_events``, until the next point of the branch)."""
         if cp.data is not None and self._is_exact(cp.data):
             return cp.data
+        if self._cheap_events and cp.data is None:
+            cheap = self._cheap(cp)
+            if cheap is not None:
+                self.cheap_count += 1
+                return cheap
         self.exact_count += 1
-        return self._exact(cp)
+        exact = self._exact(cp)
+        if self._reliable(exact):
+            return exact
+        cheap = cp.data if cp.data is not None else self._cheap(cp)
+        if cheap is None:
+            return exact
+        self._cheap_events = True
+        return cheap

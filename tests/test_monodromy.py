@@ -401,6 +401,29 @@ def test_chain_period_doubling_that_hill_misses_at_h12():
     assert not sh.stable and abs(r12.max_abs - sh.max_multiplier) < 0.02
 
 
+def test_the_default_curve_finds_the_chains_period_doubling_that_shooting_confirms():
+    """The same chain's primary branch passes -1 between Omega 0.745 and 0.747 (shooting from
+    the H = 12 orbit: -0.959 and -1.056, measured). The default frequency response (screened
+    Hill) reports that period doubling: Hill's sets at its ends miss Liouville's product, so
+    the orbit monodromy, which holds it, decides the event (continuation.screen). Before,
+    Hill's inconsistent sets overruled it and the doubling was not reported."""
+    model = ten_dof_chain(0.1)
+    w_r = model.reference_frequency()
+    for Omega, outside in ((0.745, False), (0.747, True)):
+        sol = solve_point(model, Omega * w_r, HBSettings(12, 256))
+        tau = np.array([0.0])
+        x0 = fourier.evaluate(sol.coefficients, tau)[:, 0]
+        v0 = Omega * w_r * fourier.evaluate(sol.coefficients, tau, 1)[:, 0]
+        sh = shoot(model, Omega * w_r, np.concatenate([x0, v0]))
+        assert sh.converged and np.abs(sh.state0[:model.ndof] - x0).max() < 1e-3
+        mu = sh.multipliers[np.argmin(np.abs(sh.multipliers + 1.0))]
+        assert abs(mu.imag) < 1e-9 and (mu.real < -1.0) == outside, sh.multipliers
+    r = frequency_response(model, 0.735 * w_r, 0.76 * w_r, HBSettings(12, 256),
+                           FRFOptions(branch_switching=False))
+    pd = [s.omega / w_r for s in r.special_points if s.kind == "period_doubling"]
+    assert len(pd) == 1 and 0.745 < pd[0] < 0.747, pd
+
+
 def test_one_sided_contact_agrees_with_shooting():
     """A stop (b_minus = inf): only the transition at +b_plus exists and is crossed. Skipped on
     a tree whose clearance law has no one-sided contact."""

@@ -115,6 +115,26 @@ def test_exact_reuses_exact_data():
     assert s.exact(cp).method == "exact" and fake.calls == [0]
 
 
+def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_check():
+    """At the ends of a sign change the exact method runs; where it misses its consistency
+    check (Liouville's product) the cheap result decides instead, and the event's trial points
+    (no data yet) take the cheap result without the exact method, until the next point."""
+    cheap = [_result(0.9, "cheap"), _result(1.1, "cheap"), _result(1.05, "cheap")]
+    exact = [_result(0.8, "exact", liouville=0.3), _result(0.85, "exact", liouville=0.3),
+             _result(1.04, "exact")]
+    fake = _Fake(cheap, exact)
+    s = fake.screen()
+    ends = [_cp(0), _cp(1)]
+    for cp, c in zip(ends, cheap):
+        cp.data = c
+    assert [s.exact(cp).max_abs for cp in ends] == [0.9, 1.1]  # the cheap results stand
+    assert fake.calls == [0, 1]
+    trial = _cp(2)
+    assert s.exact(trial).method == "cheap" and fake.calls == [0, 1]
+    s(_cp(0))  # the branch goes on: the exact method is tried again at the next event
+    assert s.exact(_cp(2)).method == "exact" and fake.calls[-1] == 2
+
+
 def test_screen_options_are_checked():
     with pytest.raises(InputError):
         ScreenOptions(margin=0.0)
