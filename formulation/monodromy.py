@@ -146,40 +146,43 @@ class MonodromyResult:
 # -- roots of a trigonometric polynomial ----------------------------------------------------------
 def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """(roots, grazing) of c(tau) = level for each of ``levels``: all levels in one pass of
-    the certified classification (module docstring) and one vectorised Newton."""
-    H = (c.size - 1) // 2
+    the certified classification (module docstring) and one vectorised Newton. ``c`` is one
+    series (2H+1,) for every level or one row per level (L, 2H+1), so that every crossing of
+    an orbit takes one pass (a pass per coupling cost about twice as much on the 10-inertia
+    chain's three clearances, measured)."""
+    H = (c.shape[-1] - 1) // 2
     L = levels.size
     if H == 0 or L == 0:
         return [(np.empty(0), np.empty(0)) for _ in range(L)]
-    dc = c @ fourier.derivative(H).T
-    amp = fourier.amplitudes(c)
+    rows = np.broadcast_to(c, (L, c.shape[-1]))  # the series of each level
+    dc = rows @ fourier.derivative(H).T
+    amp = fourier.amplitudes(rows)
     k = np.arange(1, H + 1, dtype=float)
-    m2 = float(np.sum(k**2 * amp))  # >= max |g''|
-    m3 = float(np.sum(k**3 * amp))  # >= max |g'''|
+    m2 = amp @ k**2  # >= max |g''|, per level
+    m3 = amp @ k**3  # >= max |g'''|
     # what one evaluation of the series can resolve, per level
-    rounding = 16.0 * _EPS * (np.abs(c[0] - levels) + float(amp.sum()))
+    rounding = 16.0 * _EPS * (np.abs(rows[:, 0] - levels) + amp.sum(axis=1))
     n = _GRID_PER_HARMONIC * (2 * H + 1)
     h = 2.0 * np.pi / n
-    g, dg = fourier.sample(c, n), fourier.sample(dc, n)
+    g, dg = fourier.sample(rows, n), fourier.sample(dc, n)
     which = np.repeat(np.arange(L), n)  # the level of every cell
     a = np.tile(np.arange(n) * h, L)
     # cell i is [tau_i, tau_(i+1)], the last one wrapping round to 2 pi
-    ga = (g[None, :] - levels[:, None]).ravel()
-    gb = (np.roll(g, -1)[None, :] - levels[:, None]).ravel()
-    da, db = np.tile(dg, L), np.tile(np.roll(dg, -1), L)
+    ga = (g - levels[:, None]).ravel()
+    gb = (np.roll(g, -1, axis=1) - levels[:, None]).ravel()
+    da, db = dg.ravel(), np.roll(dg, -1, axis=1).ravel()
     found: list[tuple[np.ndarray, ...]] = []
     grazing: list[tuple[np.ndarray, np.ndarray]] = []
     while a.size:
         b = a + h
+        bound2, bound3 = 0.125 * h * h * m2[which], 0.125 * h * h * m3[which]
         change = (ga > 0.0) != (gb > 0.0)
-        monotone = (np.sign(da) == np.sign(db)) & \
-            (np.minimum(np.abs(da), np.abs(db)) > 0.125 * h * h * m3)
-        empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > 0.125 * h * h * m2)
+        monotone = (np.sign(da) == np.sign(db)) & (np.minimum(np.abs(da), np.abs(db)) > bound3)
+        empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > bound2)
         take = change & monotone
         found.append((a[take], b[take], ga[take], which[take]))
         rest = ~(take | empty | monotone)
-        leaf = rest & ((0.125 * h * h * m2 <= rounding[which])
-                       | (np.count_nonzero(rest) > _MAX_CELLS))
+        leaf = rest & ((bound2 <= rounding[which]) | (np.count_nonzero(rest) > _MAX_CELLS))
         # nothing more to certify in floating point: a sign change still brackets a root (an
         # odd number of them within one rounding-sized cell), no sign change is a tangency
         final = leaf & change
@@ -190,14 +193,14 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         a, ga, gb, da, db, which = (v[rest] for v in (a, ga, gb, da, db, which))
         h *= 0.5
         mid = a + h
-        gm, dm = fourier.series_at(c, mid, derivative=True)
+        gm, dm = fourier.series_at(rows[which], mid, derivative=True)
         gm = gm - levels[which]
         a, which = np.concatenate([a, mid]), np.concatenate([which, which])
         ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
     lo, hi, glo, owner = (np.concatenate(v) for v in zip(*found))
-    roots = np.mod(fourier.bracketed_roots(c, levels[owner], lo, hi, glo), 2.0 * np.pi) \
-        if lo.size else lo
+    roots = np.mod(fourier.bracketed_roots(rows[owner], levels[owner], lo, hi, glo),
+                   2.0 * np.pi) if lo.size else lo
     gz, gz_owner = (np.concatenate(v) for v in zip(*grazing))
     return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i])) for i in range(L)]
 
@@ -309,14 +312,13 @@ def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
 
     # crossings of the exact couplings, in tau, merged over couplings and levels
     times, owner, side, grazes = [], [], [], []
-    for e, (cp, u) in enumerate(zip(eq.couplings, lin.u)):
-        if not cp.clearance.exact:
-            continue
-        # the open side of a one-sided contact (an infinite gap) has nothing to cross
-        sides = [(lev, level) for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus))
-                 if math.isfinite(level)]
-        found = _level_roots(u, np.array([level for _, level in sides]))
-        for (lev, _), (r, gz) in zip(sides, found):
+    crossed = [(e, lev, level) for e, cp in enumerate(eq.couplings) if cp.clearance.exact
+               # the open side of a one-sided contact (an infinite gap) has nothing to cross
+               for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus)) if math.isfinite(level)]
+    if crossed:
+        found = _level_roots(lin.u[[e for e, _, _ in crossed]],
+                             np.array([level for _, _, level in crossed]))
+        for (e, lev, _), (r, gz) in zip(crossed, found):
             times.append(r)
             owner.append(np.full(r.size, e))
             side.append(np.full(r.size, lev))
