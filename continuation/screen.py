@@ -35,12 +35,13 @@ of its multipliers off by more than 1 %: its selection of exponents has gone wro
 10-inertia chain at H 12 happens at most points, while the orbit monodromy holds Liouville's
 product exactly). Such a check says nothing about the agreement: the cheap result stands at
 that point, the check's max |mu| and signature are kept (d counted as 0), and the cheap result
-stands without checks for the next 2, 4, ... 16 points (doubling while the checks stay
-inconsistent), after which the exact method runs where the next check is due.
+stands without checks for the next 2, 4, ... ``max_quiet`` points (doubling while the checks
+stay inconsistent), after which the exact method runs where the next check is due.
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.exact`, which the continuation engine calls there) and
 the change is located with the exact method at every trial point, so special points are the
-exact method's, located as without the screen.
+exact method's, located as without the screen; where the exact method fails its consistency
+check at an end, the cheap result decides the event instead and locates it.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Hashable
 
-from formulation.errors import InputError, check_positive
+from formulation.errors import InputError, check_int, check_positive
 
 from .problem import ContinuationPoint
 
@@ -61,24 +62,30 @@ class ScreenOptions:
         1 (d the last check's difference). agreement : a check differing by more turns the
         screen off until a check agrees again. drift : a check once the cheap max |mu| has
         moved this far from the last check's; max_drift : how far that grows (doubling) while
-        the checks find the cheap result within ``same`` of the exact one.
+        the checks find the cheap result within ``same`` of the exact one. max_quiet : the
+        longest run of points without checks after checks whose exact results fail their
+        consistency check (the runs double from 2 up to it).
 
     The defaults were set on the frequency responses of Case 2, Fig. 14 and Fig. 12 (H 12 and
     24), NLvib's example 03 at H 21 and the 10-inertia chain: with them every verdict where
     the full method's | |mu| - 1 | > 0.02 and every special point was the full method's
     (benchmarks/bench_stability.py, tests/test_stability_screen.py); margin 0.02 and drift 0.05
     gave the same verdicts on the one-DOF cases and 185 full eigenproblems on the chain's
-    curve (Omega 0.2-1.0) against 129."""
+    curve (Omega 0.2-1.0) against 129. On that curve max_quiet 64 took 43 full eigenproblems
+    for its checks against 60 with 16 (most of them failing Liouville's check), with the same
+    special points and verdicts."""
 
     margin: float = 0.01
     agreement: float = 0.01
     drift: float = 0.1
     max_drift: float = 0.4
     same: float = 1e-8
+    max_quiet: int = 64
 
     def __post_init__(self) -> None:
         for name in ("margin", "agreement", "drift", "max_drift", "same"):
             check_positive(name, getattr(self, name))
+        check_int("max_quiet", self.max_quiet, 1)
         if self.max_drift < self.drift:
             raise InputError(f"max_drift must be >= drift (got {self.max_drift:g} < "
                              f"{self.drift:g})")
@@ -124,7 +131,8 @@ class Screen:
         if self._quiet > 0 and cheap is not None:
             # the last check's exact result failed its consistency check: the next checks
             # would most likely too (on the 10-inertia chain 40 of 55 did), so the cheap
-            # result stands for 2, 4, ... 16 points before the exact method is tried again
+            # result stands for 2, 4, ... max_quiet points before the exact method is tried
+            # again
             self._quiet -= 1
             return cheap
         if cheap is None:  # the cheap method could not stand in here
@@ -153,7 +161,7 @@ class Screen:
         if not self._reliable(exact):
             self.unreliable += 1
             self._check = (top, 0.0, sig)
-            self._quiet_backoff = min(2 * self._quiet_backoff, 16)
+            self._quiet_backoff = min(2 * self._quiet_backoff, o.max_quiet)
             self._quiet = self._quiet_backoff
             return cheap
         self._quiet_backoff = 1

@@ -138,6 +138,8 @@ def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_c
 def test_screen_options_are_checked():
     with pytest.raises(InputError):
         ScreenOptions(margin=0.0)
+    with pytest.raises(InputError, match="max_quiet"):
+        ScreenOptions(max_quiet=0)
     with pytest.raises(InputError):
         FRFOptions(stability_screen=1)
 
@@ -209,6 +211,11 @@ def test_inconsistent_checks_back_off():
     s = fake.screen()
     assert [s(_cp(i)).method for i in range(10)] == ["cheap"] * 10
     assert fake.calls == [0, 3, 8] and s.unreliable == 3
+    fake = _Fake(cheap, exact)  # the runs without checks stop doubling at max_quiet
+    s = fake.screen(ScreenOptions(max_quiet=2))
+    for i in range(10):
+        s(_cp(i))
+    assert fake.calls == [0, 3, 6, 9]
 
 
 @pytest.mark.parametrize("case, lo, hi", [("fig14", 0.25, 0.5), ("clutch_and_gear", 0.78, 0.86)])
