@@ -1,9 +1,14 @@
 """Re-check saved branch points in the time domain: shooting (Newton on the period map with the
 variational equations, :mod:`simulation.shooting`) from each sampled harmonic-balance state, and
-comparison of max/min/mean and of Hill's stability with the monodromy matrix's multipliers.
+comparison of max/min/mean and of the curve's stability with the monodromy matrix's multipliers.
 
 The comparison is with an independent method: the orbit comes from integrating the strong form
-(Eq. 8), not from the harmonic balance; only its starting guess does.
+(Eq. 8), not from the harmonic balance; only its starting guess does. Besides the multipliers the
+curve stored (Hill's, or the orbit monodromy's where the stability screen let it stand in), both
+stability methods are computed afresh at every checked point and reported against shooting:
+Hill's full eigenproblem (Eqs. 25-27, with its Liouville check) and the monodromy of the HBM
+orbit (:mod:`formulation.monodromy`). Pass or fail is the stored verdict's; the two methods'
+disagreements with shooting are counted beside it.
 """
 
 from __future__ import annotations
@@ -13,9 +18,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from formulation.errors import InputError, check_int, check_positive
+from formulation.monodromy import solution_monodromy
+from formulation.solution import HBMSolution
 from simulation.shooting import ShootingOptions, shoot
 
 from .branch import FrequencyResponse
+from .frf import LIOUVILLE_TOL
+from .stability import hill_floquet
 
 #: |max multiplier| this close to 1 makes stability ill-conditioned: such points are reported
 #: but not counted when the two methods disagree
@@ -44,6 +53,12 @@ class ValidationRow:
     converged: bool
     near_critical: bool
     message: str = ""
+    # both methods afresh at the point (None where one could not be computed)
+    hill_full_max_multiplier: float | None = None
+    hill_full_stable: bool | None = None
+    hill_liouville_error: float | None = None
+    orbit_max_multiplier: float | None = None
+    orbit_stable: bool | None = None
 
     @property
     def error(self) -> float:
@@ -55,6 +70,14 @@ class ValidationRow:
     def stability_agrees(self) -> bool | None:
         return None if self.hill_stable is None else self.hill_stable == self.monodromy_stable
 
+    def agrees(self, method: str) -> bool | None:
+        """Does ``method`` ("hill" or "orbit", computed afresh) give shooting's verdict? None
+        where it is not counted: shooting not converged, near critical, or not computed."""
+        stable = self.hill_full_stable if method == "hill" else self.orbit_stable
+        if stable is None or not self.converged or self.near_critical:
+            return None
+        return stable == self.monodromy_stable
+
     def passes(self, tol: float) -> bool:
         """Converged, within ``tol``, and stability agrees. A point near critical (|mu| within
         NEAR_CRITICAL of 1) is not held to either: there the orbit's sensitivity to any error
@@ -64,7 +87,8 @@ class ValidationRow:
         return self.converged and self.error <= tol and self.stability_agrees is not False
 
     def as_dict(self) -> dict:
-        return {**asdict(self), "error": self.error, "stability_agrees": self.stability_agrees}
+        return {**asdict(self), "error": self.error, "stability_agrees": self.stability_agrees,
+                "hill_agrees": self.agrees("hill"), "orbit_agrees": self.agrees("orbit")}
 
 
 def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tuple[int, int]]:
@@ -133,8 +157,27 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
             b.index, b.q, i, sol.omega, sol.omega / w_r, s.max, s.min, s.mean,
             res.summary.max, res.summary.min, res.summary.mean, hill, mono, pt.stable,
             bool(res.stable), bool(res.converged), bool(near),
-            note if res.converged else res.message))
+            note if res.converged else res.message, *_both_methods(sol)))
     return rows
+
+
+def _both_methods(sol: HBMSolution) -> tuple:
+    """(Hill's max |mu|, stable, Liouville error, the orbit monodromy's max |mu|, stable) at a
+    solution, None for a method that cannot be computed there (a Hill companion above the
+    memory limit, a linear algebra failure)."""
+    hill: tuple = (None, None, None)
+    orbit: tuple = (None, None)
+    try:
+        fl = hill_floquet(sol)
+        hill = (fl.max_abs, fl.stable, float(fl.liouville_error))
+    except (InputError, MemoryError, np.linalg.LinAlgError, ValueError):
+        pass
+    try:
+        m = solution_monodromy(sol)
+        orbit = (m.max_abs, m.stable)
+    except (InputError, np.linalg.LinAlgError, ValueError):
+        pass
+    return (*hill, *orbit)
 
 
 def _at_fold(omega: np.ndarray, i: int) -> bool:
@@ -147,7 +190,8 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
     check_positive("tol", tol)
     head = (f"{'branch':>6} {'q':>2} {'Omega':>9} {'HBM max':>10} {'shoot max':>10} "
             f"{'HBM min':>10} {'shoot min':>10} {'|d| max':>9} {'HBM |mu|':>9} "
-            f"{'shoot |mu|':>10} {'HBM':>8} {'shooting':>8}  check")
+            f"{'shoot |mu|':>10} {'HBM':>8} {'shooting':>8} {'Hill |mu|':>10} "
+            f"{'orbit |mu|':>10}  check")
     lines = [head, "-" * len(head)]
     for r in rows:
         hill = "-" if r.hill_stable is None else ("stable" if r.hill_stable else "unstable")
@@ -164,10 +208,27 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
         lines.append(f"{r.branch:>6} {r.q:>2} {r.Omega:9.5f} {r.hbm_max:10.6f} "
                      f"{r.shoot_max:10.6f} {r.hbm_min:10.6f} {r.shoot_min:10.6f} "
                      f"{r.error:9.2e} {hm:>9} {r.monodromy_max_multiplier:10.4f} {hill:>8} "
-                     f"{mono:>8}  {verdict}")
+                     f"{mono:>8} {_method(r, 'hill'):>10} {_method(r, 'orbit'):>10}  {verdict}")
     failed = sum(not r.passes(tol) for r in rows)
     near = sum(r.near_critical for r in rows)
     lines.append(f"{len(rows)} point(s) checked, {failed} failed (tolerance {tol:g} on max, min "
                  f"and mean, and the HBM's stability against shooting's monodromy; {near} "
                  f"point(s) with |mu| within {NEAR_CRITICAL:g} of 1 reported but not counted)")
+    parts = []
+    for method, label in (("hill", "Hill's full eigenproblem"), ("orbit", "the orbit monodromy")):
+        counted = [r.agrees(method) for r in rows if r.agrees(method) is not None]
+        parts.append(f"{label} disagrees with shooting's verdict at {counted.count(False)} of "
+                     f"{len(counted)}")
+    bad = sum(r.hill_liouville_error is not None and r.hill_liouville_error > LIOUVILLE_TOL
+              for r in rows)
+    lines.append("Both methods afresh (* = verdict differs from shooting's): "
+                 + ", ".join(parts) + f" counted point(s); Hill's set misses Liouville's product "
+                 f"by more than {LIOUVILLE_TOL:.0%} at {bad} point(s)")
     return "\n".join(lines)
+
+
+def _method(r: ValidationRow, method: str) -> str:
+    value = r.hill_full_max_multiplier if method == "hill" else r.orbit_max_multiplier
+    if value is None:
+        return "-"
+    return f"{value:.4f}" + ("*" if r.agrees(method) is False else "")

@@ -7,6 +7,7 @@ The three nonlinear curves are computed once per module (about 2.5 s each).
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -18,9 +19,13 @@ from clearance_hbm.validate import format_table, sample_points, validate_respons
 from continuation.pseudo_arclength import ContinuationOptions
 from formulation.cases import case2, fig12, fig14
 from formulation.errors import InputError
+from formulation.model_io import load_model
 from formulation.models import SdofModel
 from formulation.residual import HBSettings
 from simulation import simulate
+
+EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "clearance_hbm", "examples")
 
 
 class Recorder(list):
@@ -187,6 +192,30 @@ def test_case2_stability_agrees_with_shooting(case2_validation):
     for r in checked:
         assert abs(r.hill_max_multiplier - r.monodromy_max_multiplier) < 2e-2 * max(
             1.0, r.monodromy_max_multiplier)
+    # both methods computed afresh give shooting's verdict at every counted point
+    for method in ("hill", "orbit"):
+        assert all(r.agrees(method) for r in checked), method
+    assert "disagrees with shooting's verdict at 0 of" in format_table(rows, 1e-4)
+
+
+def test_validate_reports_both_methods_where_hill_is_wrong():
+    """clutch_and_gear.toml at Omega 0.30819 (issue 12): shooting's largest |mu| is 1.024;
+    Hill's full eigenproblem at H 12 says stable (0.032, its set off Liouville's product),
+    the orbit monodromy says 1.024. The curve stores the orbit monodromy's verdict (the screen
+    keeps it where Hill fails its check) and passes; validate shows and counts Hill's miss."""
+    model = load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml"))
+    w_r = model.reference_frequency()
+    r = frequency_response(model, 0.3 * w_r, 0.316 * w_r, HBSettings(12, 256),
+                           FRFOptions(branch_switching=False))
+    i = int(np.argmin(np.abs(r.branches[0].omega / w_r - 0.30819)))
+    row = validate_response(r, points=[(0, i)])[0]
+    assert row.converged and not row.near_critical and not row.monodromy_stable
+    assert row.hill_full_stable and row.hill_liouville_error > 0.01 and not row.agrees("hill")
+    assert row.agrees("orbit") and abs(row.orbit_max_multiplier - 1.0243) < 1e-3
+    assert row.passes(1e-4) and row.hill_stable is False
+    table = format_table([row], 1e-4)
+    assert "Hill's full eigenproblem disagrees with shooting's verdict at 1 of 1" in table
+    assert "orbit monodromy disagrees with shooting's verdict at 0 of 1" in table
 
 
 def test_case2_accuracy_away_from_critical_points(case2_validation):
