@@ -67,9 +67,10 @@ def test_validate_prints_a_table(result_dir, capsys):
     assert code == 0, err
     lines = out.strip().splitlines()
     assert lines[0].split()[:3] == ["branch", "q", "Omega"]
-    body = [ln for ln in lines[2:-1]]
+    body = [ln for ln in lines[2:-2]]
     assert len(body) == 3 and all(ln.rstrip().endswith("ok") for ln in body)
-    assert lines[-1].startswith("3 point(s) checked, 0 failed")
+    assert lines[-2].startswith("3 point(s) checked, 0 failed")
+    assert lines[-1].startswith("Both methods afresh") and "verdict at 0 of 3" in lines[-1]
 
 
 def test_validate_json(result_dir, capsys):
@@ -79,6 +80,7 @@ def test_validate_json(result_dir, capsys):
     assert len(rows) == 2
     for r in rows:
         assert r["converged"] and r["error"] < 1e-4 and r["stability_agrees"] is True
+        assert r["hill_agrees"] is True and r["orbit_agrees"] is True
         assert 0.5 <= r["Omega"] <= 0.7
 
 
