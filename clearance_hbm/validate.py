@@ -23,7 +23,7 @@ from formulation.solution import HBMSolution
 from simulation.shooting import ShootingOptions, shoot
 
 from .branch import FrequencyResponse
-from .frf import LIOUVILLE_TOL
+from .frf import HILL_LIMIT, LIOUVILLE_TOL
 from .stability import hill_floquet
 
 #: |max multiplier| this close to 1 makes stability ill-conditioned: such points are reported
@@ -164,14 +164,15 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
 def _both_methods(sol: HBMSolution) -> tuple:
     """(Hill's max |mu|, stable, Liouville error, the orbit monodromy's max |mu|, stable) at a
     solution, None for a method that cannot be computed there (a Hill companion above the
-    memory limit, a linear algebra failure)."""
+    frequency response's HILL_LIMIT, a linear algebra failure)."""
     hill: tuple = (None, None, None)
     orbit: tuple = (None, None)
-    try:
-        fl = hill_floquet(sol)
-        hill = (fl.max_abs, fl.stable, float(fl.liouville_error))
-    except (InputError, MemoryError, np.linalg.LinAlgError, ValueError):
-        pass
+    if 2 * sol.coefficients.size <= HILL_LIMIT:
+        try:
+            fl = hill_floquet(sol)
+            hill = (fl.max_abs, fl.stable, float(fl.liouville_error))
+        except (InputError, MemoryError, np.linalg.LinAlgError, ValueError):
+            pass
     try:
         m = solution_monodromy(sol)
         orbit = (m.max_abs, m.stable)

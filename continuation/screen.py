@@ -114,7 +114,7 @@ class Screen:
         self._quiet_backoff = 1  # points without checks after inconsistent exact results
         self._quiet = 0
         self._drift = options.drift  # the drift that calls the next check
-        self._cheap_events = False  # exact() has fallen back to the cheap result (exact())
+        self._cheap_events = False  # exact() fell back to the cheap result at this sign change
 
     def __call__(self, cp: ContinuationPoint) -> Any:
         self._cheap_events = False
