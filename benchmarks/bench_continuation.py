@@ -20,14 +20,11 @@ Run: python benchmarks/bench_continuation.py [--baseline DIR] [--repeat 5]
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
-import subprocess
 import sys
 import time
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from checkout import HERE, run_in
 sys.path.insert(0, HERE)
 
 from clearance_hbm.frf import frequency_response  # noqa: E402
@@ -75,10 +72,7 @@ def against(baseline: str, repeat: int) -> None:
         points = {}
         for _ in range(repeat):
             for key, root in (("this tree", HERE), ("baseline", baseline)):
-                out = subprocess.run([sys.executable, "-c", PER_POINT, case, str(lo), str(hi)],
-                                     cwd=root, env={**os.environ, "PYTHONPATH": root},
-                                     capture_output=True, text=True, check=True).stdout
-                d = json.loads(out.strip().splitlines()[-1])
+                d = run_in(root, PER_POINT, case, lo, hi)
                 runs[key].append(d["seconds"] / d["points"])
                 points[key] = (d["points"], d["special"])
         same = points["this tree"] == points["baseline"]

@@ -13,12 +13,8 @@ Run: python benchmarks/bench_evaluation.py --baseline /work/prev [--repeat 5]
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from checkout import HERE, run_in
 
 RUN = r"""
 import json, sys, time
@@ -55,12 +51,7 @@ CASES = (("fig14", 12, 256), ("fig14", 24, 512), ("fig14", 48, 1024), ("chain", 
 
 
 def run(root: str, case: str, H: int, N: int, repeat: int) -> dict:
-    out = subprocess.run([sys.executable, "-c", RUN, case, str(H), str(N), str(repeat)],
-                         cwd=root, env={**os.environ, "PYTHONPATH": root},
-                         capture_output=True, text=True)
-    if out.returncode:
-        raise RuntimeError(f"{root} {case}: {out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in(root, RUN, case, H, N, repeat)
 
 
 def main() -> None:

@@ -31,12 +31,10 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
 
 import numpy as np
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from checkout import HERE, run_in
 
 RUN = r"""
 import json, sys, time
@@ -84,12 +82,7 @@ print(json.dumps(out))
 
 
 def run(root: str, case: str, lo: float, hi: float, H: int, N: int, **opts) -> dict:
-    out = subprocess.run([sys.executable, "-c", RUN, case, str(lo), str(hi), str(H), str(N),
-                          json.dumps(opts)], cwd=root, env={**os.environ, "PYTHONPATH": root},
-                         capture_output=True, text=True)
-    if out.returncode:
-        raise RuntimeError(f"{root} {case}: {out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in(root, RUN, case, lo, hi, H, N, json.dumps(opts))
 
 
 def describe(d: dict) -> str:

@@ -12,12 +12,8 @@ Run: python benchmarks/bench_tracking.py --baseline /work/prev
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from checkout import HERE, run_in
 
 RUN = r"""
 import json, sys, time
@@ -59,11 +55,7 @@ CASES = (("fig14", 12, 0.2, 1.5), ("fig14", 24, 0.2, 1.5), ("case2", 24, 0.2, 1.
 
 
 def run(root: str, *args) -> dict:
-    out = subprocess.run([sys.executable, "-c", RUN, *map(str, args)], cwd=root,
-                         env={**os.environ, "PYTHONPATH": root}, capture_output=True, text=True)
-    if out.returncode:
-        raise RuntimeError(f"{root} {args}: {out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in(root, RUN, *args)
 
 
 def main() -> None:
