@@ -132,6 +132,11 @@ def select(lam: np.ndarray, V: np.ndarray, ndof: int, harmonics: int, nu: float,
                          eigenvalues=raw[sort])
 
 
+def in_strip(z: complex, nu: float) -> complex:
+    """The copy z + i j nu of an exponent in the strip -nu/2 <= Im < nu/2 (same multiplier)."""
+    return complex(z.real, float(np.mod(z.imag + 0.5 * nu, nu) - 0.5 * nu))
+
+
 def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """Greedy selection in order of centring, skipping copies (module docstring); returns the
@@ -145,7 +150,6 @@ def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: floa
     candidate that would need two slots when one is left is passed over.
     """
     scale = max(1.0, float(np.max(np.abs(lam.real)))) if lam.size else 1.0
-    strip = lambda z: complex(z.real, float(np.mod(z.imag + 0.5 * nu, nu) - 0.5 * nu))
     chosen: list[int] = []
     exps: list[complex] = []
     taken: list[complex] = []  # raw eigenvalues of the chosen families, conjugates included
@@ -169,7 +173,7 @@ def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: floa
         li = complex(lam[i])
         if is_copy(li):
             continue
-        e = strip(li)
+        e = in_strip(li, nu)
         # its conjugate is a copy of it only at Im = nu/2 (shift -1); near Im = 0 the conjugate
         # is a distinct family (a genuine pair) unless the eigenvalue is real
         half = 2.0 * e.imag / nu
@@ -191,5 +195,5 @@ def _select(lam: np.ndarray, order: np.ndarray, count: int, nu: float, tol: floa
         for i in order:
             if int(i) not in chosen and -1 - int(i) not in chosen and len(exps) < count:
                 chosen.append(int(i))
-                exps.append(strip(complex(lam[i])))
+                exps.append(in_strip(complex(lam[i]), nu))
     return np.array(chosen), np.array(exps)

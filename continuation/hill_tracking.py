@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .floquet import FloquetResult, centring, select
+from .floquet import FloquetResult, centring, in_strip, select
 
 #: Newton iterations allowed per exponent
 MAX_ITERATIONS = 6
@@ -104,7 +104,7 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
                 return None
             lam, v = got
             followed[complex(e_prev)] = got
-        e = complex(lam.real, float(np.mod(lam.imag + 0.5 * nu, nu) - 0.5 * nu))
+        e = in_strip(lam, nu)
         half = 2.0 * e.imag / nu
         line = abs(half - round(half))
         # a real multiplier before (its exponent on Im 0 or nu/2 of the previous point's nu,
