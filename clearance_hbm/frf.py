@@ -259,14 +259,15 @@ class _Tracer:
                             np.zeros(k), m.liouville_error, method="monodromy",
                             crossings=m.crossings.size)
 
-    def monitors(self) -> tuple[Callable | None, Callable | None]:
+    def monitors(self, retired: bool = False) -> tuple[Callable | None, Callable | None]:
         """(monitor, exact) of one branch for the engine: None, None without stability; the
-        screen (a new one per branch) and its exact method for screened Hill."""
+        screen (a new one per branch; ``retired``: without Hill, continuation.screen) and its
+        exact method for screened Hill."""
         o = self.options
         if not o.stability:
             return None, None
         if o.stability_method == "hill" and o.stability_screen and self.ndof == 1:
-            screen = self._tracking_screen()
+            screen = self._tracking_screen(retired)
             return screen, screen.exact
         if o.stability_method == "hill" and o.stability_screen and \
                 2 * self.hb.nvar >= SCREEN_FROM:
@@ -274,7 +275,7 @@ class _Tracer:
                             lambda cp: self.hill_floquet(cp.y, cp.jacobian),
                             lambda data: data.method == "hill", ScreenOptions(),
                             lambda data: data.crossings,
-                            lambda data: not data.liouville_error > LIOUVILLE_TOL)
+                            lambda data: not data.liouville_error > LIOUVILLE_TOL, retired)
             return screen, screen.exact
         return (lambda cp: self.floquet(cp.y, cp.jacobian)), None
 
@@ -299,7 +300,7 @@ class _Tracer:
         self.hill_evaluations += 1
         return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, trace)
 
-    def _tracking_screen(self) -> Screen:
+    def _tracking_screen(self, retired: bool = False) -> Screen:
         """Hill's exponents followed from point to point (continuation.hill_tracking), the
         full eigenproblem where following cannot stand in for it or the screen asks for it."""
         last: list[FloquetResult] = []
@@ -320,7 +321,8 @@ class _Tracer:
             return fl
 
         return Screen(cheap, exact, lambda data: data.method == "hill", ScreenOptions(),
-                      reliable=lambda data: not data.liouville_error > LIOUVILLE_TOL)
+                      reliable=lambda data: not data.liouville_error > LIOUVILLE_TOL,
+                      retired=retired)
 
     def critical_locator(self, kind: str) -> Callable[[ContinuationPoint, ContinuationPoint],
                                                       tuple[Callable, float, float] | None]:
@@ -636,9 +638,13 @@ def _curve(problem: HBProblem, start: float, end: float, options: FRFOptions,
                                  f"{sp.omega / response.reference_frequency:.6g} was not "
                                  "switched onto (see its special point)")
             continue
-        branch, y1, t1 = child
+        branch, y1, t1, hill_failed = child
         branch.index = len(response.branches)
-        run.trace(branch, tracers[branch.settings], y1, t1, 0.0)
+        # the new branch starts on its parent's orbit: where Hill was retired on the parent
+        # and its set fails Liouville's check at the doubling itself, the new branch starts
+        # without Hill too (continuation.screen)
+        retired = hill_failed and run.retired.get(parent.index, False)
+        run.trace(branch, tracers[branch.settings], y1, t1, 0.0, retired)
         pending += [(branch, s) for s in branch.special]
     if progress is not None:
         last = response.branches[-1]
@@ -696,15 +702,18 @@ class _Run:
                  progress: Callable[[Progress], None] | None, clock: float) -> None:
         self.response, self.options, self.progress, self.clock = response, options, progress, clock
         self.total = 0
+        self.retired: dict[int, bool] = {}  # branch -> Hill retired on it by its screen
 
     def trace(self, branch: Branch, tr: _Tracer, y0: np.ndarray,
-              direction_vec: np.ndarray | None, direction: float) -> None:
-        """Follow one branch, filling its points and special points."""
+              direction_vec: np.ndarray | None, direction: float, retired: bool = False
+              ) -> None:
+        """Follow one branch, filling its points and special points; ``retired``: its screen
+        starts without Hill (continuation.screen)."""
         response, options = self.response, self.options
         response.branches.append(branch)
         hill0 = tr.hill_evaluations
         w_r = response.reference_frequency
-        monitor, exact = tr.monitors()
+        monitor, exact = tr.monitors(retired)
         events = [fold_event(tr.problem, FOLD)]
         if options.stability:
             events.append(Event(PERIOD_DOUBLING, lambda cp: _pd_test(cp.data),
@@ -758,6 +767,8 @@ class _Run:
                             exact=exact)
         branch.points = [tr.point(cp) for cp in res.points]
         self.total = before + len(branch.points)
+        if isinstance(monitor, Screen):
+            self.retired[branch.index] = monitor.retired
         for ev in res.events:
             branch.special.append(_special(ev, tr, branch))
         branch.special.sort(key=lambda sp: sp.index)
@@ -849,9 +860,10 @@ def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoi
 
 
 def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFOptions
-            ) -> tuple[Branch, np.ndarray, np.ndarray] | str:
-    """Start of the period-doubled branch at the period doubling ``sp`` of ``parent``, or why
-    there is none."""
+            ) -> tuple[Branch, np.ndarray, np.ndarray, bool] | str:
+    """Start of the period-doubled branch at the period doubling ``sp`` of ``parent`` (its
+    branch, first point and direction, and whether Hill's set at the doubling fails
+    Liouville's check), or why there is none."""
     st = parent.settings
     child_settings = replace(st, harmonics=2 * st.harmonics, samples=2 * st.samples,
                              subharmonic=2 * st.subharmonic)
@@ -870,7 +882,7 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
         return _why_no_doubled_branch(child, parent, sp)
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,
                     origin=parent.special.index(sp), vary=parent.vary)
-    return branch, start[0], start[1]
+    return branch, start[0], start[1], bool(fl.liouville_error > LIOUVILLE_TOL)
 
 
 def _why_no_doubled_branch(child: _Tracer, parent: Branch, sp: SpecialPoint) -> str:

@@ -40,8 +40,20 @@ stay inconsistent), after which the exact method runs where the next check is du
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.exact`, which the continuation engine calls there) and
 the change is located with the exact method at every trial point, so special points are the
-exact method's, located as without the screen; where the exact method fails its consistency
-check at an end, the cheap result decides the event instead and locates it.
+exact method's, located as without the screen. Where the exact method fails its consistency
+check at an end, that counts as a failed check (a quiet run starts or doubles) and the cheap
+result decides the event and locates it; within a quiet run, events are decided and located
+by the cheap result without trying the exact method.
+
+Where the exact method's results keep failing their consistency check they cannot check the
+cheap one: once at least ``retire`` of them have been computed on a branch and more have failed
+than held, the exact method is retired there (:attr:`Screen.retired`): the cheap result stands
+at every point and decides and locates every event. A branch can start retired: the
+frequency response does so for a branch switched from a retired one where the exact method
+fails its check at the bifurcation itself (the new branch's first points are the parent's
+orbit). On the 10-inertia chain at H 12 this left 10 of Hill's 450 x 450 eigenproblems on the
+primary branch, against 34, and none of the 882 x 882 ones on the period-2 branch, against
+10 (7 of which had failed the check), with the same special points and verdicts.
 """
 
 from __future__ import annotations
@@ -64,7 +76,9 @@ class ScreenOptions:
         moved this far from the last check's; max_drift : how far that grows (doubling) while
         the checks find the cheap result within ``same`` of the exact one. max_quiet : the
         longest run of points without checks after checks whose exact results fail their
-        consistency check (the runs double from 2 up to it).
+        consistency check (the runs double from 2 up to it). retire : after this many exact
+        results on a branch, the exact method is retired there once more of them have failed
+        their consistency check than held it.
 
     The defaults were set on the frequency responses of Case 2, Fig. 14 and Fig. 12 (H 12 and
     24), NLvib's example 03 at H 21 and the 10-inertia chain: with them every verdict where
@@ -81,11 +95,13 @@ class ScreenOptions:
     max_drift: float = 0.4
     same: float = 1e-8
     max_quiet: int = 64
+    retire: int = 4
 
     def __post_init__(self) -> None:
         for name in ("margin", "agreement", "drift", "max_drift", "same"):
             check_positive(name, getattr(self, name))
         check_int("max_quiet", self.max_quiet, 1)
+        check_int("retire", self.retire, 1)
         if self.max_drift < self.drift:
             raise InputError(f"max_drift must be >= drift (got {self.max_drift:g} < "
                              f"{self.drift:g})")
@@ -94,12 +110,14 @@ class ScreenOptions:
 class Screen:
     """The monitor of one branch: call it at every point; :meth:`exact` where only the exact
     method will do. ``is_exact(data)`` tells an exact result from a cheap one; ``signature``
-    (optional) reads the structure of a cheap result that must not change without a check."""
+    (optional) reads the structure of a cheap result that must not change without a check;
+    ``reliable`` is the exact result's consistency check; ``retired``: the exact method is
+    not to be tried on this branch (the cheap result everywhere, unless it returns None)."""
 
     def __init__(self, cheap: Method, exact: Method, is_exact: Callable[[Any], bool],
                  options: ScreenOptions = ScreenOptions(),
                  signature: Callable[[Any], Hashable] | None = None,
-                 reliable: Callable[[Any], bool] | None = None) -> None:
+                 reliable: Callable[[Any], bool] | None = None, retired: bool = False) -> None:
         self._cheap, self._exact, self._is_exact = cheap, exact, is_exact
         self.options = options
         self._signature = signature or (lambda data: None)
@@ -107,27 +125,46 @@ class Screen:
         self._check: tuple[float, float, Hashable] | None = None  # (cheap max, d, signature)
         self.cheap_count = 0
         self.exact_count = 0
-        self.unreliable = 0  # checks whose exact result failed its consistency check
+        self.unreliable = 0  # exact results that failed their consistency check
+        self.consistent = 0  # exact results that held it
+        self.retired = bool(retired)
         self.reasons: dict[str, int] = {}  # why the exact method ran, counted
         self._backoff = 1  # points between tries of the cheap method while they disagree
         self._skip = 0
         self._quiet_backoff = 1  # points without checks after inconsistent exact results
         self._quiet = 0
         self._drift = options.drift  # the drift that calls the next check
-        self._cheap_events = False  # exact() fell back to the cheap result at this sign change
+
+    def _holds(self, exact: Any) -> bool:
+        """Does an exact result hold its consistency check? One that fails starts a quiet run
+        twice the last one and may retire the exact method (module docstring)."""
+        if self._reliable(exact):
+            self.consistent += 1
+            return True
+        self.unreliable += 1
+        self._quiet_backoff = min(2 * self._quiet_backoff, self.options.max_quiet)
+        self._quiet = self._quiet_backoff
+        if self.unreliable + self.consistent >= self.options.retire and \
+                self.unreliable > self.consistent:
+            self.retired = True
+        return False
 
     def __call__(self, cp: ContinuationPoint) -> Any:
-        self._cheap_events = False
-        if self._skip > 0:
+        if self._skip > 0 and not self.retired:
             # the methods disagreed at the last checks: the exact method alone, the cheap one
             # tried again after 1, 2, 4, ... 16 points (where they disagree along a whole
             # stretch, as on a stiff stop's shallow contacts, the cheap one is mostly spared)
             self._skip -= 1
             self.reasons["disagreement"] = self.reasons.get("disagreement", 0) + 1
             self.exact_count += 1
-            return self._exact(cp)
+            exact = self._exact(cp)
+            if self._holds(exact):
+                return exact
+            self._skip = 0
         cheap = self._cheap(cp)
         self.cheap_count += 1
+        if self.retired and cheap is not None:
+            return cheap
         if self._quiet > 0 and cheap is not None:
             # the last check's exact result failed its consistency check: the next checks
             # would most likely too (on the 10-inertia chain 40 of 55 did), so the cheap
@@ -139,7 +176,7 @@ class Screen:
             self.reasons["cheap failed"] = self.reasons.get("cheap failed", 0) + 1
             exact = self._exact(cp)
             self.exact_count += 1
-            self._check = None if not self._reliable(exact) else \
+            self._check = None if not self._holds(exact) else \
                 (float(exact.max_abs), 0.0, None)
             return exact
         top = float(cheap.max_abs)
@@ -158,11 +195,8 @@ class Screen:
         self.reasons[why] = self.reasons.get(why, 0) + 1
         exact = self._exact(cp)
         self.exact_count += 1
-        if not self._reliable(exact):
-            self.unreliable += 1
+        if not self._holds(exact):
             self._check = (top, 0.0, sig)
-            self._quiet_backoff = min(2 * self._quiet_backoff, o.max_quiet)
-            self._quiet = self._quiet_backoff
             return cheap
         self._quiet_backoff = 1
         d = abs(float(exact.max_abs) - top)
@@ -175,26 +209,24 @@ class Screen:
         return exact
 
     def exact(self, cp: ContinuationPoint) -> Any:
-        """The result that decides an event at cp: its data if that is exact already, else the
-        exact method's; where that fails its consistency check, the cheap result instead (an
-        exact result that is not to be trusted must not overrule one that holds its check: on
-        the 10-inertia chain at H 12 Hill's selection, off Liouville's product, hid a period
-        doubling that shooting confirms and the orbit monodromy finds). Once an end of a sign
-        change has had that fallback, the event's trial points take the cheap result without
-        trying the exact method again (``_cheap_events``, until the next point of the branch)."""
+        """The result that decides an event at cp: its data if that is exact already; within a
+        quiet run, the cheap result (the last exact result failed its consistency check);
+        else the exact method's, unless that fails its consistency check too, which starts or
+        doubles a quiet run and leaves the event to the cheap result. An exact result that is
+        not to be trusted must not overrule one that holds its check: on the 10-inertia chain
+        at H 12 Hill's selection, off Liouville's product, hid a period doubling that shooting
+        confirms and the orbit monodromy finds. The event's trial points, within the quiet run
+        so started, take the cheap result without trying the exact method again."""
         if cp.data is not None and self._is_exact(cp.data):
             return cp.data
-        if self._cheap_events and cp.data is None:
-            cheap = self._cheap(cp)
+        if self._quiet > 0 or self.retired:
+            cheap = cp.data if cp.data is not None else self._cheap(cp)
             if cheap is not None:
-                self.cheap_count += 1
+                self.cheap_count += cp.data is None
                 return cheap
         self.exact_count += 1
         exact = self._exact(cp)
-        if self._reliable(exact):
+        if self._holds(exact):
             return exact
         cheap = cp.data if cp.data is not None else self._cheap(cp)
-        if cheap is None:
-            return exact
-        self._cheap_events = True
-        return cheap
+        return exact if cheap is None else cheap

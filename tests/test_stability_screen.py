@@ -117,8 +117,10 @@ def test_exact_reuses_exact_data():
 
 def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_check():
     """At the ends of a sign change the exact method runs; where it misses its consistency
-    check (Liouville's product) the cheap result decides instead, and the event's trial points
-    (no data yet) take the cheap result without the exact method, until the next point."""
+    check (Liouville's product) the cheap result decides instead, and that starts a quiet run
+    (2 points) within which the other end and the event's trial points (no data yet) take the
+    cheap result without the exact method; once the run is over the exact method is tried
+    again at the next event."""
     cheap = [_result(0.9, "cheap"), _result(1.1, "cheap"), _result(1.05, "cheap")]
     exact = [_result(0.8, "exact", liouville=0.3), _result(0.85, "exact", liouville=0.3),
              _result(1.04, "exact")]
@@ -128,11 +130,83 @@ def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_c
     for cp, c in zip(ends, cheap):
         cp.data = c
     assert [s.exact(cp).max_abs for cp in ends] == [0.9, 1.1]  # the cheap results stand
-    assert fake.calls == [0, 1]
+    assert fake.calls == [0] and s.unreliable == 1
     trial = _cp(2)
-    assert s.exact(trial).method == "cheap" and fake.calls == [0, 1]
-    s(_cp(0))  # the branch goes on: the exact method is tried again at the next event
-    assert s.exact(_cp(2)).method == "exact" and fake.calls[-1] == 2
+    assert s.exact(trial).method == "cheap" and fake.calls == [0]
+    for _ in range(2):  # the branch goes on through the quiet run
+        assert s(_cp(0)).method == "cheap"
+    assert s.exact(_cp(2)).method == "exact" and fake.calls == [0, 2]
+
+
+def test_the_exact_method_is_retired_where_it_fails_its_check_more_often_than_not():
+    """After ``retire`` exact results on a branch, more of them failing their consistency check
+    than holding it, the exact method is not tried again on the branch: not at checks, not at
+    events; a screen can start retired (a branch switched from a retired one)."""
+    n = 40
+    cheap = [_result(0.5 + 0.2 * (i % 2), "cheap") for i in range(n)]  # drift at every point
+    good = [_result(c.max_abs + 1e-3, "exact") for c in cheap]  # agrees with the cheap one
+    bad = _result(0.05, "exact", liouville=3.0)
+    exact = [good[0]] + [bad] * (n - 1)
+    fake = _Fake(cheap, exact)
+    s = fake.screen(ScreenOptions(retire=3, max_quiet=1))
+    got = [s(_cp(i)).method for i in range(n)]
+    # checks at 0 (holds), 1 (fails; a quiet point, then no drift at 3), 4 (fails: 2 of 3
+    # failed, retired)
+    assert fake.calls == [0, 1, 4] and s.retired
+    assert got == ["exact"] + ["cheap"] * (n - 1)
+    cp = _cp(5)
+    cp.data = cheap[5]
+    assert s.exact(cp) is cheap[5] and s.exact(_cp(6)).method == "cheap"
+    assert fake.calls == [0, 1, 4]
+    # a majority that holds keeps it: 1 failure in 3
+    fake = _Fake(cheap, [good[0], bad] + good[2:])
+    s = fake.screen(ScreenOptions(retire=3, max_quiet=1))
+    for i in range(n):
+        s(_cp(i))
+    assert not s.retired and len(fake.calls) > 10
+    fake = _Fake(cheap, exact)
+    s = Screen(lambda cp: fake.cheap[int(cp.y[0])],
+               lambda cp: fake.calls.append(int(cp.y[0])) or fake.exact[int(cp.y[0])],
+               lambda d: d.method == "exact", ScreenOptions(), lambda d: d.crossings,
+               lambda d: d.liouville_error <= 0.01, retired=True)
+    assert [s(_cp(i)).method for i in range(n)] == ["cheap"] * n and fake.calls == []
+    with pytest.raises(InputError, match="retire"):
+        ScreenOptions(retire=0)
+
+
+def test_a_branch_switched_where_hill_is_retired_and_fails_at_the_doubling_starts_without_it(
+        monkeypatch):
+    """With every Hill set read as failing Liouville's check (the tolerance made negative),
+    the primary branch retires Hill and the period-2 branch switched from it starts without
+    it; with the check as it is, the period-2 branch runs Hill's full eigenproblem."""
+    import clearance_hbm.frf as frf
+
+    screens = []
+    made = frf.Screen.__init__
+
+    def record(self, *args, **kwargs):
+        made(self, *args, **kwargs)
+        screens.append(self)
+
+    monkeypatch.setattr(frf.Screen, "__init__", record)
+    model = fig14()
+    w = model.reference_frequency()
+
+    def run():
+        screens.clear()
+        r = frequency_response(model, 0.28 * w, 0.33 * w, HBSettings(12, 256), FRFOptions())
+        assert [b.q for b in r.branches] == [1, 2]
+        return screens[:]
+
+    normal = run()
+    assert not any(s.retired for s in normal) and normal[1].exact_count > 0
+    monkeypatch.setattr(frf, "LIOUVILLE_TOL", -1.0)
+    failing = run()
+    # on one DOF the cheap method follows Hill's exponents, so it needs one full eigenproblem
+    # to start from, and nothing more
+    assert failing[0].retired and failing[1].retired
+    assert failing[1].exact_count == 1 and failing[1].reasons == {"cheap failed": 1}
+    assert normal[1].exact_count > 1
 
 
 def test_screen_options_are_checked():
