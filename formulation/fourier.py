@@ -33,12 +33,12 @@ def sample_times(samples: int) -> np.ndarray:
 
 def basis(harmonics: int, tau: np.ndarray) -> np.ndarray:
     """Gamma of Eq. (11)/(12a) at the given tau: row i = [1, cos tau_i, sin tau_i, ...]."""
-    tau = np.asarray(tau, dtype=float)
+    tau = np.asarray(tau, dtype=float).ravel()
     G = np.empty((tau.size, size(harmonics)))
     G[:, 0] = 1.0
-    for k in range(1, harmonics + 1):
-        G[:, 2 * k - 1] = np.cos(k * tau)
-        G[:, 2 * k] = np.sin(k * tau)
+    kt = np.multiply.outer(tau, np.arange(1, harmonics + 1, dtype=float))
+    G[:, 1::2] = np.cos(kt)
+    G[:, 2::2] = np.sin(kt)
     return G
 
 
@@ -136,15 +136,23 @@ def series_at(c: np.ndarray, tau: np.ndarray, derivative: bool = False
 
 
 def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                    glo: np.ndarray) -> np.ndarray:
+                    glo: np.ndarray, ghi: np.ndarray | None = None) -> np.ndarray:
     """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each, glo the
-    sign of c - level at lo; one level per bracket): Newton on the series itself, falling back
-    to bisection whenever a step leaves the bracket, so it converges to machine precision from
-    any bracket, all brackets at once. c (2H+1,) for all brackets, or (m, 2H+1) one row per
-    bracket."""
+    value of c - level at lo, ghi optionally the value at hi, which starts Newton from the
+    chord's zero instead of the midpoint; one level per bracket): Newton on the series itself,
+    falling back to bisection whenever a step leaves the bracket, so it converges to machine
+    precision from any bracket, all brackets at once. c (2H+1,) for all brackets, or
+    (m, 2H+1) one row per bracket."""
     neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
     lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
     x = 0.5 * (lo + hi)
+    if ghi is not None:
+        # the chord's zero: within O(h^2 g''/g') of the root, two Newton steps fewer than
+        # the midpoint on the monodromy's grid cells (the bracket still safeguards)
+        ga, gb = np.where(neg, glo, ghi), np.where(neg, ghi, glo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            chord = lo - ga * (hi - lo) / (gb - ga)
+        x = np.where(np.isfinite(chord) & ((chord - lo) * (chord - hi) <= 0.0), chord, x)
     tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
     active = np.ones(x.size, dtype=bool)
     for _ in range(_ROOT_ITERATIONS):

@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
@@ -88,6 +89,8 @@ _GRID_PER_HARMONIC = 16  # grid points per 2H + 1: 16 per shortest wavelength of
 _MAX_CELLS = 1 << 16  # safety cap on unresolved cells (a nearly constant g at the level)
 _GAUSS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
 _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (default steps)
+_EIGEN_CONDITION = 1e4  # largest cond(V) of a stage's eigenvectors used for its exponentials
+_EIGEN_STAGES = 4096  # stages whose eigendecompositions are kept, per model
 _THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
 
 
@@ -155,13 +158,23 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
     if H == 0 or L == 0:
         return [(np.empty(0), np.empty(0)) for _ in range(L)]
     rows = np.broadcast_to(c, (L, c.shape[-1]))  # the series of each level
-    dc = rows @ fourier.derivative(H).T
     amp = fourier.amplitudes(rows)
+    # what one evaluation of the series can resolve, per level
+    rounding = 16.0 * _EPS * (np.abs(rows[:, 0] - levels) + amp.sum(axis=1))
+    # |g - c0| <= sum |X_k|: a level farther than that (and the rounding) is never reached
+    # (an orbit inside its clearances: most of a chain's curve away from resonances)
+    far = np.abs(rows[:, 0] - levels) > amp.sum(axis=1) + rounding
+    if far.any():
+        out = [(np.empty(0), np.empty(0)) for _ in range(L)]
+        near = np.flatnonzero(~far)
+        if near.size:
+            for i, got in zip(near, _level_roots(rows[near], levels[near])):
+                out[i] = got
+        return out
+    dc = rows @ fourier.derivative(H).T
     k = np.arange(1, H + 1, dtype=float)
     m2 = amp @ k**2  # >= max |g''|, per level
     m3 = amp @ k**3  # >= max |g'''|
-    # what one evaluation of the series can resolve, per level
-    rounding = 16.0 * _EPS * (np.abs(rows[:, 0] - levels) + amp.sum(axis=1))
     n = _GRID_PER_HARMONIC * (2 * H + 1)
     h = 2.0 * np.pi / n
     g, dg = fourier.sample(rows, n), fourier.sample(dc, n)
@@ -180,13 +193,13 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         monotone = (np.sign(da) == np.sign(db)) & (np.minimum(np.abs(da), np.abs(db)) > bound3)
         empty = ~change & (np.minimum(np.abs(ga), np.abs(gb)) > bound2)
         take = change & monotone
-        found.append((a[take], b[take], ga[take], which[take]))
+        found.append((a[take], b[take], ga[take], gb[take], which[take]))
         rest = ~(take | empty | monotone)
         leaf = rest & ((bound2 <= rounding[which]) | (np.count_nonzero(rest) > _MAX_CELLS))
         # nothing more to certify in floating point: a sign change still brackets a root (an
         # odd number of them within one rounding-sized cell), no sign change is a tangency
         final = leaf & change
-        found.append((a[final], b[final], ga[final], which[final]))
+        found.append((a[final], b[final], ga[final], gb[final], which[final]))
         touch = leaf & ~change
         grazing.append((a[touch] + 0.5 * h, which[touch]))
         rest &= ~leaf
@@ -198,8 +211,8 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         a, which = np.concatenate([a, mid]), np.concatenate([which, which])
         ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-    lo, hi, glo, owner = (np.concatenate(v) for v in zip(*found))
-    roots = np.mod(fourier.bracketed_roots(rows[owner], levels[owner], lo, hi, glo),
+    lo, hi, glo, ghi, owner = (np.concatenate(v) for v in zip(*found))
+    roots = np.mod(fourier.bracketed_roots(rows[owner], levels[owner], lo, hi, glo, ghi),
                    2.0 * np.pi) if lo.size else lo
     gz, gz_owner = (np.concatenate(v) for v in zip(*grazing))
     return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i])) for i in range(L)]
@@ -229,11 +242,16 @@ def _ordered_product(E: np.ndarray) -> np.ndarray:
     return E[0]
 
 
-class _Linearisation:
-    """A(t) of the variational equation along a given orbit: the constant part and one rank-one
-    term per coupling, so that A at many instants is one broadcast sum."""
+class _Stages:
+    """A(t) of the variational equation for one model: the constant part and one rank-one term
+    per coupling, A = base + sum_e slope_e(t) [[0, 0], [-M^-1 K_e B_e w_e^T, 0]], so that A at
+    many instants is one broadcast sum. Built once per model (:func:`_stages`): it does not
+    depend on the orbit, nor do the exact law's stages (constant slopes), whose eigen-
+    decompositions are kept so that an interval's exponential is V diag(exp(lambda dt)) V^-1,
+    one small product instead of a scaling-and-squaring Pade (on the 10-inertia chain's orbits
+    with 10 crossings, 0.02 ms against 0.23 ms for scipy's expm of the 11 intervals)."""
 
-    def __init__(self, eq: NumericEquations, coefficients: np.ndarray) -> None:
+    def __init__(self, eq: NumericEquations) -> None:
         n = self.n = eq.ndof
         Minv = np.linalg.inv(eq.M)
         self.base = np.zeros((2 * n, 2 * n))
@@ -245,18 +263,75 @@ class _Linearisation:
         # -M^-1 K_e B_e w_e^T: the stiffness slope multiplies it
         self.terms = np.array([-np.outer(Minv @ cp.direction * cp.stiffness, cp.selector)
                                for cp in eq.couplings]).reshape(len(eq.couplings), n, n)
-        self.u = np.array([cp.selector @ coefficients for cp in eq.couplings]
-                          ).reshape(len(eq.couplings), coefficients.shape[1])
+        self.selectors = np.array([cp.selector for cp in eq.couplings]
+                                  ).reshape(len(eq.couplings), n)
+        self._eigen: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
 
-    def at(self, tau: np.ndarray) -> np.ndarray:
-        """A at the instants tau (k,) -> (k, 2n, 2n), slopes from the orbit's series there."""
-        tau = np.asarray(tau, dtype=float)
+    def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
+        couplings' series are u (couplings, 2H+1)."""
+        H = (u.shape[1] - 1) // 2
+        values = u @ fourier.basis(H, tau).T
+        return np.array([cp.clearance.slope(v) for cp, v in zip(self.couplings, values)]
+                        ).reshape(len(self.couplings), tau.size).T
+
+    def at(self, slopes: np.ndarray) -> np.ndarray:
+        """A for each row of slopes (k, couplings) -> (k, 2n, 2n)."""
         n = self.n
-        A = np.broadcast_to(self.base, (tau.size, 2 * n, 2 * n)).copy()
-        for cp, u, term in zip(self.couplings, self.u, self.terms):
-            slope = cp.clearance.slope(fourier.series_at(u, tau))
-            A[:, n:, :n] += slope[:, None, None] * term
+        A = np.broadcast_to(self.base, (slopes.shape[0], 2 * n, 2 * n)).copy()
+        A[:, n:, :n] += np.einsum("ke,eij->kij", slopes, self.terms)
         return A
+
+    def _decomposition(self, slopes: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(lambda, V, V^-1) of the stage with these slopes; None where V is too ill-
+        conditioned for V diag(exp) V^-1 to be accurate (a nearly defective stage) or the
+        decomposition does not give the stage back to 1e-13: that stage takes scipy's expm."""
+        key = slopes.tobytes()
+        if key not in self._eigen:
+            A = self.at(slopes[None])[0]
+            lam, V = np.linalg.eig(A)
+            got = None
+            if np.linalg.cond(V) <= _EIGEN_CONDITION:
+                Vinv = np.linalg.inv(V)
+                # the decomposition must give A back (LAPACK's balancing made one stage of a
+                # 3-inertia chain with alpha = 0 come back off by 4e-9 at cond(V) = 45)
+                if np.abs((V * lam) @ Vinv - A).max() <= 1e-13 * max(1.0, np.abs(A).max()):
+                    got = (lam, V, Vinv)
+            if len(self._eigen) < _EIGEN_STAGES:
+                self._eigen[key] = got
+            return got
+        return self._eigen[key]
+
+    def exponentials(self, slopes: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """expm(A_i dt_i) for the exact law's constant stages, slopes (k, couplings) (each
+        alpha or 1), over dt (k,)."""
+        n2 = 2 * self.n
+        E = np.empty((dt.size, n2, n2))
+        # one stage per distinct row; the exact law's slopes are alpha or 1, so a bit per
+        # coupling (slope not 1) tells the rows apart (np.unique over rows cost more than the
+        # rest of this)
+        if slopes.shape[1] < 63:
+            code = (slopes != 1.0) @ (1 << np.arange(slopes.shape[1], dtype=np.int64))
+        else:
+            code = np.unique(slopes, axis=0, return_inverse=True)[1].ravel()
+        stages, first, which = np.unique(code, return_index=True, return_inverse=True)
+        for j in range(stages.size):
+            rows = np.flatnonzero(which == j)
+            pattern = slopes[first[j]]
+            dec = self._decomposition(pattern)
+            if dec is None:
+                E[rows] = expm(self.at(pattern[None]) * dt[rows, None, None])
+                continue
+            lam, V, Vinv = dec
+            E[rows] = ((V[None] * np.exp(np.multiply.outer(dt[rows], lam))[:, None, :])
+                       @ Vinv).real
+        return E
+
+
+@lru_cache(maxsize=64)
+def _stages(model: Model) -> _Stages:
+    return _Stages(numeric_equations(model))
 
 
 def _check_coefficients(model: Model, coefficients: np.ndarray) -> np.ndarray:
@@ -298,25 +373,24 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     a = _check_coefficients(model, coefficients)
     if steps is not None:
         steps = check_int("steps", steps, 1)
-    eq = numeric_equations(model)
     with _one_blas_thread():
-        return _monodromy(eq, omega, a, q, steps)
+        return _monodromy(_stages(model), omega, a, q, steps)
 
 
-def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
+def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
                steps: int | None) -> MonodromyResult:
-    lin = _Linearisation(eq, a)
+    u = st.selectors @ a  # the couplings' series
     H = (a.shape[1] - 1) // 2
     period = q * 2.0 * np.pi / omega
     dt_dtau = q / omega
 
     # crossings of the exact couplings, in tau, merged over couplings and levels
     times, owner, side, grazes = [], [], [], []
-    crossed = [(e, lev, level) for e, cp in enumerate(eq.couplings) if cp.clearance.exact
+    crossed = [(e, lev, level) for e, cp in enumerate(st.couplings) if cp.clearance.exact
                # the open side of a one-sided contact (an infinite gap) has nothing to cross
                for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus)) if math.isfinite(level)]
     if crossed:
-        found = _level_roots(lin.u[[e for e, _, _ in crossed]],
+        found = _level_roots(u[[e for e, _, _ in crossed]],
                              np.array([level for _, _, level in crossed]))
         for (e, lev, _), (r, gz) in zip(crossed, found):
             times.append(r)
@@ -332,12 +406,11 @@ def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
     keep = width > 0.0
     left, width = edges[:-1][keep], width[keep]
 
-    smooth = [cp for cp in eq.couplings if not cp.clearance.exact]
+    smooth = [cp for cp in st.couplings if not cp.clearance.exact]
     if not smooth:
         # constant A on each interval: its stage read off the series at the interval's middle
         # (robust to coincident or duplicated crossing times, which give empty intervals)
-        A = lin.at(left + 0.5 * width)
-        E = expm(A * (width * dt_dtau)[:, None, None])
+        E = st.exponentials(st.slopes(u, left + 0.5 * width), width * dt_dtau)
         method = "piecewise-exact"
     else:
         if steps is None:
@@ -353,7 +426,7 @@ def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
         h = np.repeat(width / per, per)
         local = np.arange(h.size) - np.repeat(np.cumsum(per) - per, per)  # step within interval
         start = np.repeat(left, per) + h * local
-        A1, A2 = lin.at(start + _GAUSS[0] * h), lin.at(start + _GAUSS[1] * h)
+        A1, A2 = (st.at(st.slopes(u, start + g * h)) for g in _GAUSS)
         hd = (h * dt_dtau)[:, None, None]
         Om = 0.5 * hd * (A1 + A2) + (math.sqrt(3.0) / 12.0) * hd**2 * (A2 @ A1 - A1 @ A2)
         E = expm(Om)
@@ -362,7 +435,7 @@ def _monodromy(eq: NumericEquations, omega: float, a: np.ndarray, q: int,
     mu = np.linalg.eigvals(Phi)
     mu = mu[np.argsort(-np.abs(mu), kind="stable")]
     _, logdet = np.linalg.slogdet(Phi)
-    liouville = float(abs(logdet + lin.damping_trace * period))
+    liouville = float(abs(logdet + st.damping_trace * period))
     graze = np.sort(cat(grazes)) * dt_dtau
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze, period, liouville,
                            method, int(E.shape[0]))

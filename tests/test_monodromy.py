@@ -224,6 +224,30 @@ def test_linear_chain_is_the_matrix_exponential():
     np.testing.assert_allclose(r.monodromy, Phi, rtol=0, atol=1e-11 * np.abs(Phi).max())
 
 
+@pytest.mark.parametrize("alpha", [0.0, 0.3])
+def test_stage_exponentials_are_scipys_expm(alpha):
+    """The intervals' exponentials from each stage's kept eigendecomposition are scipy's expm
+    of the stage to 1e-12, on every stage of a 3-inertia chain with two clearances (with
+    alpha = 0 one stage's LAPACK decomposition gives the stage back only to 4e-9: it must take
+    scipy's expm instead)."""
+    from formulation.monodromy import _stages
+
+    chain = TorsionalChain(
+        (1.0, 0.7, 1.3),
+        (ClearanceSpring(0, 1, 1.0, Clearance(alpha, 0.05, 0.08)), Damper(0, 1, 0.05),
+         ClearanceSpring(1, 2, 3.0, Clearance.symmetric(alpha, 0.02)), Damper(1, 2, 0.04)),
+        (Torque(0, Excitation.single(0.05, 0.1)),))
+    st = _stages(chain)
+    rows = np.array([[a, b] for a in (alpha, 1.0) for b in (alpha, 1.0)] * 3)
+    dt = np.random.default_rng(3).uniform(0.01, 4.0, rows.shape[0])
+    E = st.exponentials(rows, dt)
+    for row, h, got in zip(rows, dt, E):
+        want = expm(st.at(row[None])[0] * h)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    refused = [st._decomposition(row) is None for row in rows[:4]]
+    assert refused == ([False, False, True, False] if alpha == 0.0 else [False] * 4)
+
+
 def test_a_model_without_clearances_is_one_exponential():
     chain = TorsionalChain((1.0, 2.0), (Spring(0, 1, 1.0), Damper(0, 1, 0.1)),
                            (Torque(0, Excitation.single(0.0, 0.1)),))
