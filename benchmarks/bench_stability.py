@@ -6,7 +6,8 @@ Every curve runs in a fresh process (its Functions built by a short curve first,
 timing); this tree and the baseline alternate, REPEAT times each, and the ratios are of the
 minimum and of the median seconds measured in this one run (machine-dependent: compare the
 ratios). Printed per run: seconds, points, R-and-Jacobian evaluations per point, Hill
-eigenproblems and orbit monodromies per point, special points.
+eigenproblems and orbit monodromies per point, special points, and the worst Liouville mismatch
+|log|prod mu| + tr(M^-1 C) T| of each method's results along the curve.
 
   0. per-point stability verdicts (where | |mu| - 1 | > 0.02) and special points of this tree
      against the baseline on Case 2 (Omega 0.2-1.6), Fig. 14 (0.2-1.5) and Fig. 12 (1.0-1.9),
@@ -46,10 +47,15 @@ from bench_foundation import ten_dof_chain
 case, lo, hi, H, N, opts = sys.argv[1], *map(float, sys.argv[2:4]), *map(int, sys.argv[4:6]), \
     json.loads(sys.argv[6])
 counts = {"hill": 0, "orbit": 0, "tracked": 0}
+worst = dict.fromkeys(counts, 0.0)  # largest Liouville mismatch of each method's results
 def counted(name, f):
     def g(*a, **k):
         counts[name] += 1
-        return f(*a, **k)
+        out = f(*a, **k)
+        e = getattr(out, "liouville_error", None)
+        if e is not None and e == e:
+            worst[name] = max(worst[name], float(e))
+        return out
     return g
 for name, attr in (("hill", "floquet"), ("orbit", "orbit_monodromy"), ("tracked", "track")):
     if hasattr(frf, attr):  # the baseline has Hill only
@@ -61,6 +67,7 @@ w = model.reference_frequency()
 settings = HBSettings(H, N)
 frf.frequency_response(model, lo * w, (lo + 0.02) * w, settings, options)  # builds
 counts.update(hill=0, orbit=0, tracked=0)
+worst.update(hill=0.0, orbit=0.0, tracked=0.0)
 t = time.perf_counter()
 r = frf.frequency_response(model, lo * w, hi * w, settings, options)
 t = time.perf_counter() - t
@@ -69,7 +76,7 @@ hill_all = counts["hill"]
 out = {"seconds": t, "points": points, "branches": [len(b) for b in r.branches],
        "evaluations": sum(b.evaluations for b in r.branches) - hill_all,
        "hill": hill_all, "orbit": counts["orbit"], "tracked": counts["tracked"],
-       "unconfirmed": sum(b.unconfirmed for b in r.branches),
+       "unconfirmed": sum(b.unconfirmed for b in r.branches), "liouville": worst,
        "special": [(s.kind, s.branch, s.omega / w) for s in r.special_points]}
 if opts.get("per_point"):
     def amplitudes(c):  # per harmonic, unchanged by a shift in time (a switched branch's
@@ -91,7 +98,10 @@ def describe(d: dict) -> str:
             f"{d['evaluations'] / n:.2f} R+J evaluations, {d['hill'] / n:.2f} Hill "
             f"eigenproblems, {d.get('tracked', 0) / n:.2f} followed Hill sets, "
             f"{d['orbit'] / n:.2f} orbit monodromies; {d['unconfirmed']} exponent-selection "
-            f"changes")
+            f"changes" + "".join(f"; worst Liouville mismatch of {label} {d['liouville'][k]:.1e}"
+                                 for k, label in (("hill", "Hill"), ("orbit", "the orbit"),
+                                                  ("tracked", "the followed sets"))
+                                 if d.get("liouville") and d[k]))
 
 
 def alternate(label: str, runs: dict[str, tuple], repeat: int) -> dict[str, list[dict]]:
