@@ -109,9 +109,12 @@ class FRFOptions:
         same eigenvalues to rounding, about a quarter of the full eigenproblem's time at H 12),
         and for several DOF the orbit monodromy (where the orbit's contacts change it is
         checked too), on branches whose Hill companion has at least ``SCREEN_FROM`` rows
-        (below, the full Hill costs no more). Verdicts and special points are Hill's; the
-        multipliers stored at a screened point are the cheaper method's. False: Hill's full
-        eigenproblem at every point. (The screen's thresholds are ScreenOptions' defaults.)
+        (below, the full Hill costs no more). Verdicts and special points are Hill's where its
+        set holds Liouville's product, the cheaper method's where it does not; on a branch
+        where more of Hill's sets miss it than hold it, Hill is retired (continuation.screen)
+        and the cheaper method decides everywhere. The multipliers stored at a screened point
+        are the cheaper method's. False: Hill's full eigenproblem at every point. (The screen's
+        thresholds are ScreenOptions' defaults.)
     blas_threads : BLAS threads while the curve is computed (None: leave as is). The matrices
         here are small (a few hundred rows), where thread start-up costs more than it gains:
         one thread was 3.4 times faster than two on the 10-inertia chain on a 2-core machine.
