@@ -90,7 +90,8 @@ _MAX_CELLS = 1 << 16  # safety cap on unresolved cells (a nearly constant g at t
 _GAUSS = (0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
 _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (default steps)
 _EIGEN_CONDITION = 1e4  # largest cond(V) of a stage's eigenvectors used for its exponentials
-_EIGEN_STAGES = 4096  # stages whose eigendecompositions are kept, per model
+_EIGEN_STAGES = 256  # stages whose eigendecompositions are kept, per model (about 13 kB each
+# at 10 DOF); further stages take scipy's expm
 _THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
 
 
@@ -289,6 +290,8 @@ class _Stages:
         decomposition does not give the stage back to 1e-13: that stage takes scipy's expm."""
         key = slopes.tobytes()
         if key not in self._eigen:
+            if len(self._eigen) >= _EIGEN_STAGES:
+                return None  # decomposing a stage used once costs more than its expm
             A = self.at(slopes[None])[0]
             lam, V = np.linalg.eig(A)
             got = None
@@ -298,9 +301,7 @@ class _Stages:
                 # 3-inertia chain with alpha = 0 come back off by 4e-9 at cond(V) = 45)
                 if np.abs((V * lam) @ Vinv - A).max() <= 1e-13 * max(1.0, np.abs(A).max()):
                     got = (lam, V, Vinv)
-            if len(self._eigen) < _EIGEN_STAGES:
-                self._eigen[key] = got
-            return got
+            self._eigen[key] = got
         return self._eigen[key]
 
     def exponentials(self, slopes: np.ndarray, dt: np.ndarray) -> np.ndarray:
@@ -329,7 +330,7 @@ class _Stages:
         return E
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=16)
 def _stages(model: Model) -> _Stages:
     return _Stages(numeric_equations(model))
 

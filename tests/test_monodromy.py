@@ -225,11 +225,12 @@ def test_linear_chain_is_the_matrix_exponential():
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.3])
-def test_stage_exponentials_are_scipys_expm(alpha):
+def test_stage_exponentials_are_scipys_expm(alpha, monkeypatch):
     """The intervals' exponentials from each stage's kept eigendecomposition are scipy's expm
     of the stage to 1e-12, on every stage of a 3-inertia chain with two clearances (with
     alpha = 0 one stage's LAPACK decomposition gives the stage back only to 4e-9: it must take
     scipy's expm instead)."""
+    from formulation import monodromy
     from formulation.monodromy import _stages
 
     chain = TorsionalChain(
@@ -246,6 +247,12 @@ def test_stage_exponentials_are_scipys_expm(alpha):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
     refused = [st._decomposition(row) is None for row in rows[:4]]
     assert refused == ([False, False, True, False] if alpha == 0.0 else [False] * 4)
+    # beyond the stages kept, the rest take scipy's expm: the same exponentials
+    monkeypatch.setattr(monodromy, "_EIGEN_STAGES", 1)
+    few = monodromy._Stages(numeric_equations(chain))
+    np.testing.assert_allclose(few.exponentials(rows, dt), E, rtol=0,
+                               atol=1e-12 * np.abs(E).max())
+    assert len(few._eigen) == 1
 
 
 def test_a_model_without_clearances_is_one_exponential():
