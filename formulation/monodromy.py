@@ -271,8 +271,7 @@ class _Stages:
     def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
         couplings' series are u (couplings, 2H+1)."""
-        H = (u.shape[1] - 1) // 2
-        values = u @ fourier.basis(H, tau).T
+        values = fourier.evaluate(u, tau)
         return np.array([cp.clearance.slope(v) for cp, v in zip(self.couplings, values)]
                         ).reshape(len(self.couplings), tau.size).T
 
@@ -407,7 +406,7 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     keep = width > 0.0
     left, width = edges[:-1][keep], width[keep]
 
-    smooth = [cp for cp in st.couplings if not cp.clearance.exact]
+    smooth = [e for e, cp in enumerate(st.couplings) if not cp.clearance.exact]
     if not smooth:
         # constant A on each interval: its stage read off the series at the interval's middle
         # (robust to coincident or duplicated crossing times, which give empty intervals)
@@ -417,8 +416,8 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         if steps is None:
             D = fourier.derivative(H).T
             grid = _GRID_PER_HARMONIC * (2 * H + 1)
-            speed = max(float(np.max(np.abs(fourier.sample((cp.selector @ a) @ D, grid))))
-                        * cp.clearance.sharpness for cp in smooth)
+            speed = max(float(np.max(np.abs(fourier.sample(u[e] @ D, grid))))
+                        * st.couplings[e].clearance.sharpness for e in smooth)
             # the slope's transition lasts ~ 1/(sharpness |u'|) in tau
             steps = max(16 * (2 * H + 1),
                         math.ceil(_MAGNUS_PER_TRANSITION * 2.0 * np.pi * speed))

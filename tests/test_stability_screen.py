@@ -34,11 +34,11 @@ class _Fake:
     def __init__(self, cheap, exact):
         self.cheap, self.exact, self.calls = cheap, exact, []
 
-    def screen(self, options=ScreenOptions()):
+    def screen(self, options=ScreenOptions(), retired=False):
         return Screen(lambda cp: self.cheap[int(cp.y[0])],
                       lambda cp: self.calls.append(int(cp.y[0])) or self.exact[int(cp.y[0])],
                       lambda d: d.method == "exact", options, lambda d: d.crossings,
-                      lambda d: d.liouville_error <= 0.01)
+                      lambda d: d.liouville_error <= 0.01, retired=retired)
 
 
 def _cp(i: int) -> ContinuationPoint:
@@ -165,10 +165,7 @@ def test_the_exact_method_is_retired_where_it_fails_its_check_more_often_than_no
         s(_cp(i))
     assert not s.retired and len(fake.calls) > 10
     fake = _Fake(cheap, exact)
-    s = Screen(lambda cp: fake.cheap[int(cp.y[0])],
-               lambda cp: fake.calls.append(int(cp.y[0])) or fake.exact[int(cp.y[0])],
-               lambda d: d.method == "exact", ScreenOptions(), lambda d: d.crossings,
-               lambda d: d.liouville_error <= 0.01, retired=True)
+    s = fake.screen(retired=True)
     assert [s(_cp(i)).method for i in range(n)] == ["cheap"] * n and fake.calls == []
     with pytest.raises(InputError, match="retire"):
         ScreenOptions(retire=0)
