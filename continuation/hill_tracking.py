@@ -13,11 +13,12 @@ eigenvector scaled so that c^H v_prev = 1), and Newton's method on it, with the 
 quadratically from the previous point's pair: one (m + 1)-square complex solve per iteration
 for each of the 2 ndof exponents (one for a complex pair, whose other member is its
 conjugate; an iteration that does not at least halve the residual ends the attempt), against
-the 2m-square eigenproblem with eigenvectors and the selection (Fig. 14's case, one BLAS
-thread: 0.29 against 1.2 ms at H 12, 0.5 against 6.5 ms at H 24, 1.7 against 27 ms at H 48,
-measured). The eigenvalue reached is an eigenvalue of the same matrices the full method
-decomposes, so where the full selection would take the same families the two agree to
-rounding.
+the 2m-square eigenproblem with eigenvectors and the selection (Fig. 14's curve, a followed
+point with its failed tries against a full one: 0.27 against 0.99 ms at H 12, 0.51 against
+4.5 ms at H 24, benchmarks/bench_tracking.py; Q(lambda) built from one real product of the
+stacked matrices and LAPACK's gesv called directly took a third off). The eigenvalue
+reached is an eigenvalue of the same matrices the full method decomposes, so where the full
+selection would take the same families the two agree to rounding.
 
 A followed eigenvector that is no longer the best-centred copy of its family (|m_bar| > 1/2,
 :func:`continuation.floquet.centring`) is moved to the copy j = round(m_bar) harmonics over,
@@ -48,9 +49,12 @@ itself.
 
 from __future__ import annotations
 
-import numpy as np
+import cmath
 
-from .floquet import FloquetResult, centring, in_strip, select
+import numpy as np
+from scipy.linalg import get_lapack_funcs
+
+from .floquet import FloquetResult, in_strip, select
 
 #: Newton iterations allowed per exponent
 MAX_ITERATIONS = 6
@@ -68,6 +72,10 @@ PAIR_FROM = 40
 HALF_LINE_CENTRING = 0.55
 #: how much better centred a copy must be for a followed eigenvector to move to it
 RECENTRE_GAIN = 0.05
+
+# LAPACK's solve itself: numpy.linalg.solve's checks and conversions cost about as much again
+# as the factorisation of a Newton step's 26 rows
+_GESV = get_lapack_funcs("gesv", dtype=np.complex128)
 
 
 def track(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
@@ -87,23 +95,26 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
                 nu: float, previous: FloquetResult, damping_trace: float | None
                 ) -> FloquetResult | None:
     """Each exponent by :func:`follow_eigenpair` (a complex pair's second as the conjugate)."""
+    hill = _Hill(D0, D1, D2)
     period = 2.0 * np.pi / nu
-    lams, vecs, exps = [], [], []
-    followed: dict[complex, tuple[complex, np.ndarray]] = {}  # previous exponent -> (lam, v)
-    for lam, v, e_prev, mu_prev in zip(previous.eigenvalues, previous.vectors.T,
-                                       previous.exponents, previous.multipliers):
-        pair = followed.pop(complex(e_prev).conjugate(), None)
+    lams, vecs, exps, score = [], [], [], []
+    # previous exponent -> (lam, v, m_bar)
+    followed: dict[complex, tuple[complex, np.ndarray, float]] = {}
+    for lam, v, e_prev, mu_prev in zip(previous.eigenvalues.tolist(), previous.vectors.T,
+                                       previous.exponents.tolist(),
+                                       previous.multipliers.tolist()):
+        pair = followed.pop(e_prev.conjugate(), None)
         if pair is not None:  # the conjugate of one followed already: its conjugate
-            lam, v = pair[0].conjugate(), pair[1].conj()
+            lam, v, m_bar = pair[0].conjugate(), pair[1].conj(), -pair[2]
         else:
-            got = follow_eigenpair(D0, D1, D2, complex(lam), v)
+            got = _newton(hill, lam, v)
             if got is None:
                 return None
-            got = _recentred(D0, D1, D2, ndof, harmonics, nu, *got)
+            got = _recentred(hill, ndof, harmonics, nu, *got)
             if got is None:
                 return None
-            lam, v = got
-            followed[complex(e_prev)] = got
+            lam, v, m_bar = got
+            followed[e_prev] = got
         e = in_strip(lam, nu)
         half = 2.0 * e.imag / nu
         line = abs(half - round(half))
@@ -118,11 +129,10 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
         lams.append(lam)
         vecs.append(v)
         exps.append(e)
-    V = np.column_stack(vecs)
-    score = centring(V, ndof, harmonics)
-    exps = np.array(exps)
+        score.append(abs(m_bar))
     if not _best_centred(exps, score, nu):
         return None
+    exps = np.array(exps)
     error = float("nan")
     if damping_trace is not None:
         error = float(abs(np.sum(exps.real) + damping_trace) * period)
@@ -130,34 +140,51 @@ def _one_by_one(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmo
             return None
     mult = np.exp(exps * period)
     sort = np.argsort(-np.abs(mult), kind="stable")
-    return FloquetResult(exps[sort], mult[sort], V[:, sort], score[sort], error,
-                         "hill-tracked", np.array(lams)[sort])
+    return FloquetResult(exps[sort], mult[sort], np.column_stack(vecs)[:, sort],
+                         np.array(score)[sort], error, "hill-tracked", np.array(lams)[sort])
 
 
-def _recentred(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, ndof: int, harmonics: int,
-               nu: float, lam: complex, v: np.ndarray) -> tuple[complex, np.ndarray] | None:
+def _recentred(hill: _Hill, ndof: int, harmonics: int, nu: float, lam: complex, v: np.ndarray
+               ) -> tuple[complex, np.ndarray, float] | None:
     """(lam, v) itself, or, where a copy j harmonics over is better centred by more than
     RECENTRE_GAIN (the one the selection takes), that copy by Newton from its shifted vector
-    (exact but for the truncated orders); None if Newton fails."""
-    m_bar = float(centring(v[:, None], ndof, harmonics, signed=True)[0])
+    (exact but for the truncated orders); None if Newton fails. With the returned vector's
+    m_bar, which is its centring (the caller's score)."""
+    m_bar = _m_bar(v, ndof, harmonics)
     j = int(round(m_bar))
     if not abs(m_bar) - abs(m_bar - j) > RECENTRE_GAIN:
-        return lam, v
-    return follow_eigenpair(D0, D1, D2, lam + 1j * j * nu, shift_copy(v, ndof, harmonics, j))
+        return lam, v, m_bar
+    got = _newton(hill, lam + 1j * j * nu, shift_copy(v, ndof, harmonics, j))
+    return None if got is None else (*got, _m_bar(got[1], ndof, harmonics))
 
 
-def _on_half_line(exps: np.ndarray, nu: float) -> np.ndarray:
+def _m_bar(v: np.ndarray, ndof: int, harmonics: int) -> float:
+    """m_bar of one eigenvector, :func:`continuation.floquet.centring` (signed) to rounding in
+    three products instead of its many small ones: with c, s the cosine and sine coefficients
+    of order k, the weights at +k and -k differ by -Im(c conj(s)), and with the mean's they add
+    up to (|v|^2 + |v_0|^2) / 2."""
+    blocks = v.reshape(ndof, 2 * harmonics + 1)
+    zero = blocks[:, 0]
+    total = float(np.vdot(v, v).real + np.vdot(zero, zero).real)
+    cross = np.vdot(blocks[:, 2::2], blocks[:, 1::2] * np.arange(1, harmonics + 1))
+    return -2.0 * float(cross.imag) / (total if total > 0 else 1.0)
+
+
+def _on_half_line(exps: np.ndarray | complex, nu: float) -> np.ndarray | bool:
     """Exponents put on Im = +-nu/2 (negative real multipliers) by the selection."""
-    return np.abs(np.abs(exps.imag) - 0.5 * nu) <= 1e-12 * nu
+    return abs(abs(exps.imag) - 0.5 * nu) <= 1e-12 * nu  # also on one exponent
 
 
-def _best_centred(exps: np.ndarray, score: np.ndarray, nu: float) -> bool:
+def _best_centred(exps: np.ndarray | list[complex], score: np.ndarray | list[float],
+                  nu: float) -> bool:
     """No copy of a followed eigenvector is better centred than it (|m_bar| <= 1/2), the
     selection's criterion. A negative real multiplier's exponent (Im exactly nu/2) has the
     copy one harmonic over in its conjugate, centred alike (|m_bar| = 1/2 up to the
     truncation, 0.50003 on Fig. 14's case): either is the family, with the same multiplier,
     so such an exponent passes up to ``HALF_LINE_CENTRING``."""
-    return bool(np.all(score <= np.where(_on_half_line(exps, nu), HALF_LINE_CENTRING, 0.5)))
+    # one exponent at a time: a few of them, where numpy's calls would cost more
+    return all(s <= (HALF_LINE_CENTRING if _on_half_line(e, nu) else 0.5)
+               for e, s in zip(exps, score))
 
 
 def _liouville_holds(error: float, previous: FloquetResult) -> bool:
@@ -179,6 +206,7 @@ def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: fl
     method's (continuation.floquet.select) on these eigenpairs and their conjugates; None if
     the iteration stalls, finds one eigenpair twice, or the result fails the checks of
     following one by one."""
+    hill = _Hill(D0, D1, D2)
     e_prev = previous.exponents
     half_line = bool(np.max(np.abs(e_prev.imag)) > 0.25 * nu)  # about Im = nu/2
     lams, vecs = [], []
@@ -191,26 +219,28 @@ def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: fl
                      _real_span(np.column_stack(vecs)))[0]
     target = np.array(lams)
     last = np.inf
-    for _ in range(PAIR_ITERATIONS):
+    for it in range(PAIR_ITERATIONS):
         theta, X = _ritz(D0, D1, D2, V, target)
         if theta is None:
             return None
-        res = max(float(np.abs(((t * t) * D2 + t * D1 + D0) @ x).max()) /
-                  (_scale(D0, D1, D2, abs(t)) * float(np.abs(x).max()))
-                  for t, x in zip(theta, X.T))
+        # once for the residuals and the steps; as products of their own, not _Hill's: next
+        # to a collision the pair's eigenvalues move by 1e-11 with the last bits of Q
+        Qs = [(t * t) * D2 + t * D1 + D0 for t in theta]
+        res = max(float(np.abs(Q @ x).max()) / (hill.scale(abs(t)) * float(np.abs(x).max()))
+                  for Q, t, x in zip(Qs, theta, X.T))
         if res <= 1e-13:
             break
-        if not res < 0.5 * last:
+        # the last iteration's step would never be tested
+        if not res < 0.5 * last or it == PAIR_ITERATIONS - 1:
             return None
         last = res
         # each Ritz vector's inverse iteration with its own Ritz value as the shift,
         # Q(theta)^-1 Q'(theta) x (Rayleigh-quotient iteration), and Rayleigh-Ritz on the span
         # of these and the Ritz vectors (a conjugate pair needs one solve, its span is real)
         W = []
-        for t, x in zip(theta, X.T):
+        for Q, t, x in zip(Qs, theta, X.T):
             if not half_line and t.imag < 0:
                 continue
-            Q = (t * t) * D2 + t * D1 + D0
             if not half_line and t.imag == 0:
                 Q, x, t = Q.real, x.real, t.real
             try:
@@ -230,12 +260,12 @@ def _pair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, harmonics: int, nu: fl
         return None  # one eigenpair found twice: not the pair
     moved = False
     for i, (t, x) in enumerate(zip(theta, X.T)):
-        got = _recentred(D0, D1, D2, 1, harmonics, nu, complex(t), x)
+        got = _recentred(hill, 1, harmonics, nu, complex(t), x)
         if got is None:
             return None
         if got[0] != t:  # moved to a better-centred copy
             theta, X = theta.astype(complex), X.astype(complex)
-            theta[i], X[:, i] = got
+            theta[i], X[:, i] = got[:2]
             moved = True
     lam, vec = list(theta), list(X.T)
     if half_line or moved:  # the conjugates too, as the full eigenproblem has them (once)
@@ -282,35 +312,71 @@ def _ritz(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, V: np.ndarray, target:
     except np.linalg.LinAlgError:
         return None, V
     k = V.shape[1]
-    comp = np.block([[np.zeros((k, k)), np.eye(k)], [-L[:, :k], -L[:, k:]]])
+    comp = np.zeros((2 * k, 2 * k), L.dtype)
+    comp[:k, k:][np.diag_indices(k)] = 1.0
+    np.negative(L, out=comp[k:])
     if not np.all(np.isfinite(comp)):
         return None, V
     theta, Y = np.linalg.eig(comp)
+    roots = theta.tolist()  # Python numbers: cheaper in the loops over pairs
     if np.isrealobj(V):
         # conjugate-closed pairs of roots: two real ones, or one complex one and its conjugate
         options = [(i, j) for i in range(2 * k) for j in range(i + 1, 2 * k)
-                   if (theta[i].imag == 0.0 and theta[j].imag == 0.0) or
-                   (theta[i].imag != 0.0 and abs(theta[j] - theta[i].conjugate()) <=
-                    1e-12 * abs(theta[i]))]
+                   if (roots[i].imag == 0.0 and roots[j].imag == 0.0) or
+                   (roots[i].imag != 0.0 and abs(roots[j] - roots[i].conjugate()) <=
+                    1e-12 * abs(roots[i]))]
     else:
         options = [(i, j) for i in range(2 * k) for j in range(i + 1, 2 * k)]
     if not options:
         return None, V
+    t0, t1 = target.tolist()
 
     def distance(pick: tuple[int, int]) -> float:
-        a, b = theta[list(pick)]
-        return min(abs(a - target[0]) + abs(b - target[1]),
-                   abs(a - target[1]) + abs(b - target[0]))
+        a, b = roots[pick[0]], roots[pick[1]]
+        return min(abs(a - t0) + abs(b - t1), abs(a - t1) + abs(b - t0))
 
     i, j = min(options, key=distance)
     X = V @ Y[:k, [i, j]]
     return theta[[i, j]], X / np.abs(X).max(axis=0)
 
 
-def _scale(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, size: float) -> float:
-    """A bound of |Q(lambda)| (row sums) at |lambda| = size, for relative residuals."""
-    return float(np.abs(D0).sum(axis=1).max() + size * np.abs(D1).sum(axis=1).max()
-                 + size ** 2 * np.abs(D2).sum(axis=1).max())
+class _Hill:
+    """The Hill matrices of one point (real, as :func:`continuation.floquet.floquet` takes
+    them) with what every Q(lambda) on them reuses: the three stacked, so that the real and
+    imaginary parts of Q(lambda) come out of one real matrix product, and their row-sum norms
+    (:meth:`scale`)."""
+
+    __slots__ = ("size", "stack", "pair", "norms", "coef")
+
+    def __init__(self, D0: np.ndarray, D1: np.ndarray, D2: np.ndarray) -> None:
+        m = self.size = D0.shape[0]
+        self.norms = [float(np.abs(D).sum(axis=1).max()) for D in (D0, D1, D2)]
+        stack = np.concatenate([D2, D1, D0]).reshape(3, m, m)
+        self.stack = stack.reshape(3, m * m)
+        self.pair = stack[:2].reshape(2 * m, m)  # Delta2 over Delta1, for Q'(lambda) x
+        self.coef = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+
+    def scale(self, size: float) -> float:
+        """A bound of |Q(lambda)| (row sums) at |lambda| = size, for relative residuals."""
+        n0, n1, n2 = self.norms
+        return n0 + size * n1 + size ** 2 * n2
+
+    def q_into(self, lam: complex, out: np.ndarray) -> np.ndarray:
+        """Q(lam) = lam^2 Delta2 + lam Delta1 + Delta0 written into ``out`` (complex, m x m)."""
+        coef, sq = self.coef, lam * lam
+        coef[0, 0], coef[0, 1], coef[1, 0], coef[1, 1] = sq.real, lam.real, sq.imag, lam.imag
+        re, im = coef @ self.stack
+        m = self.size
+        out.real = re.reshape(m, m)
+        out.imag = im.reshape(m, m)
+        return out
+
+    def dq_x(self, lam: complex, x: np.ndarray) -> np.ndarray:
+        """Q'(lam) x = 2 lam Delta2 x + Delta1 x, x complex and contiguous (Newton's iterate):
+        as two real columns, which numpy would otherwise convert both matrices to complex for."""
+        m = self.size
+        y = (self.pair @ x.view(float).reshape(m, 2)).view(complex)[:, 0]
+        return (2.0 * lam) * y[:m] + y[m:]
 
 
 def shift_copy(v: np.ndarray, ndof: int, harmonics: int, j: int) -> np.ndarray:
@@ -343,31 +409,41 @@ def follow_eigenpair(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray, lam: comple
                      v: np.ndarray) -> tuple[complex, np.ndarray] | None:
     """Newton on [Q(lam) v; c^H v - 1] = 0 from (lam, v): the eigenpair of the matrices D0,
     D1, D2 that continues (lam, v), or None where it does not converge quadratically."""
-    m = D0.shape[0]
+    return _newton(_Hill(D0, D1, D2), lam, v)
+
+
+def _newton(hill: _Hill, lam: complex, v: np.ndarray) -> tuple[complex, np.ndarray] | None:
+    """:func:`follow_eigenpair` on the matrices of ``hill``."""
+    m = hill.size
     c = v / np.vdot(v, v)
     x = v.astype(complex)
-    scale = _scale(D0, D1, D2, abs(lam))
+    scale = hill.scale(abs(lam))
     J = np.empty((m + 1, m + 1), complex)
     J[m, :m] = c.conj()
     J[m, m] = 0.0
+    Q = J[:m, :m]  # Q(lam) is written straight into the Jacobian, not copied there
+    rhs = np.empty(m + 1, complex)
     last = float("inf")
-    for _ in range(MAX_ITERATIONS):
-        Q = (lam * lam) * D2 + lam * D1 + D0
+    for it in range(MAX_ITERATIONS):
+        hill.q_into(lam, Q)
         r = Q @ x
         norm = float(np.abs(r).max()) / (scale * float(np.abs(x).max()))
         if norm <= 1e-13:
             return lam, x
-        if norm > 0.5 * last:  # not converging quadratically: leave it to the full method
+        # not converging quadratically: leave it to the full method; and the last
+        # iteration's step would never be tested
+        if norm > 0.5 * last or it == MAX_ITERATIONS - 1:
             return None
         last = norm
-        J[:m, :m] = Q
-        J[:m, m] = (2.0 * lam) * (D2 @ x) + D1 @ x
-        try:
-            step = np.linalg.solve(J, -np.append(r, np.vdot(c, x) - 1.0))
-        except np.linalg.LinAlgError:
+        J[:m, m] = hill.dq_x(lam, x)
+        np.negative(r, out=rhs[:m])
+        rhs[m] = -(np.vdot(c, x) - 1.0)
+        # LAPACK factorises a (Fortran-ordered) copy of J: its last row stays for the next step
+        step, info = _GESV(J, rhs, overwrite_b=True)[2:]
+        if info != 0:  # singular
             return None
         x = x + step[:m]
         lam = lam + step[m]
-        if not np.isfinite(lam):
+        if not cmath.isfinite(lam):
             return None
     return None

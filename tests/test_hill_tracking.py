@@ -97,6 +97,20 @@ def test_a_copy_moves_the_weight_by_whole_harmonics(H, j, seed):
     assert np.allclose(tracking.shift_copy(moved, 1, H, -j), v, atol=1e-14)
 
 
+@settings(max_examples=30, deadline=None)
+@given(ndof=st.integers(1, 3), H=st.integers(1, 20), seed=st.integers(0, 999))
+def test_one_vectors_centring_is_the_selections(ndof, H, seed):
+    """The tracker reads one eigenvector's m_bar in closed form (its own products, not
+    continuation.floquet.centring's): the selection's to rounding, so that both re-centre and
+    check the same copies; a real vector (the pair's real Ritz vectors) is centred exactly."""
+    rng = np.random.default_rng(seed)
+    size = ndof * (2 * H + 1)
+    v = (rng.normal(size=size) + 1j * rng.normal(size=size)) * rng.uniform(size=size) ** 3
+    assert tracking._m_bar(v, ndof, H) == \
+        pytest.approx(centring(v[:, None], ndof, H, signed=True)[0], abs=1e-12)
+    assert tracking._m_bar(v.real.copy(), ndof, H) == 0.0
+
+
 def test_matrices_that_are_not_finite_give_none_not_an_exception():
     """The tracker is a cheap stand-in: where it cannot follow (here Hill matrices that are not
     finite) it says so, and the full method runs."""
