@@ -154,6 +154,10 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
             chord = lo - ga * (hi - lo) / (gb - ga)
         x = np.where(np.isfinite(chord) & ((chord - lo) * (chord - hi) <= 0.0), chord, x)
     tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
+    # sum k^2 |X_k| >= max |g''|: Newton's next correction is at most curv step^2 / (2 |g'|),
+    # so a step that makes it smaller than tol is the last one needed (one evaluation fewer)
+    k2 = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float) ** 2
+    curv = np.broadcast_to(amplitudes(c) @ k2, x.shape)
     active = np.ones(x.size, dtype=bool)
     for _ in range(_ROOT_ITERATIONS):
         g, d = series_at(c if c.ndim == 1 else c[active], x[active], derivative=True)
@@ -167,7 +171,9 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
         inside = np.isfinite(newton) & ((newton - la) * (newton - ha) <= 0.0)
         pos = g > 0.0
         ha, la = np.where(pos, xa, ha), np.where(pos, la, xa)
-        converged = (g == 0.0) | (inside & (np.abs(step) <= tol)) | (np.abs(ha - la) <= tol)
+        last = 0.5 * curv[active] * step * step <= tol * np.abs(d)
+        converged = (g == 0.0) | (inside & ((np.abs(step) <= tol) | last)) | \
+            (np.abs(ha - la) <= tol)
         new = np.where(inside, newton, 0.5 * (la + ha))
         x[active] = np.where(g == 0.0, xa, new)
         lo[active], hi[active] = la, ha

@@ -148,6 +148,21 @@ class MonodromyResult:
 
 
 # -- roots of a trigonometric polynomial ----------------------------------------------------------
+@lru_cache(maxsize=32)
+def _grid(H: int) -> tuple[np.ndarray, np.ndarray]:
+    """(T, dT), (2H+1, n+1): coefficients @ T are the series on the classification grid, with
+    the first sample repeated at the end (so that the last cell wraps round to it exactly), and
+    @ dT its tau-derivative; n = _GRID_PER_HARMONIC (2H + 1). One small product per orbit
+    instead of an inverse FFT and a roll for each."""
+    n = _GRID_PER_HARMONIC * (2 * H + 1)
+    G = fourier.collocation(H, n)[0].T
+    T = np.concatenate([G, G[:, :1]], axis=1)
+    dT = fourier.derivative(H).T @ T
+    T.setflags(write=False)
+    dT.setflags(write=False)
+    return T, dT
+
+
 def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """(roots, grazing) of c(tau) = level for each of ``levels``: all levels in one pass of
     the certified classification (module docstring) and one vectorised Newton. ``c`` is one
@@ -156,38 +171,37 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
     chain's three clearances, measured)."""
     H = (c.shape[-1] - 1) // 2
     L = levels.size
+    out = [(np.empty(0), np.empty(0)) for _ in range(L)]
     if H == 0 or L == 0:
-        return [(np.empty(0), np.empty(0)) for _ in range(L)]
+        return out
     rows = np.broadcast_to(c, (L, c.shape[-1]))  # the series of each level
     amp = fourier.amplitudes(rows)
+    reach = np.abs(rows[:, 0] - levels)
+    total = amp.sum(axis=1)
     # what one evaluation of the series can resolve, per level
-    rounding = 16.0 * _EPS * (np.abs(rows[:, 0] - levels) + amp.sum(axis=1))
+    rounding = 16.0 * _EPS * (reach + total)
     # |g - c0| <= sum |X_k|: a level farther than that (and the rounding) is never reached
     # (an orbit inside its clearances: most of a chain's curve away from resonances)
-    far = np.abs(rows[:, 0] - levels) > amp.sum(axis=1) + rounding
-    if far.any():
-        out = [(np.empty(0), np.empty(0)) for _ in range(L)]
-        near = np.flatnonzero(~far)
-        if near.size:
-            for i, got in zip(near, _level_roots(rows[near], levels[near])):
-                out[i] = got
+    near = np.flatnonzero(reach <= total + rounding)
+    if not near.size:
         return out
-    dc = rows @ fourier.derivative(H).T
+    rows, levels, amp, rounding = rows[near], levels[near], amp[near], rounding[near]
     k = np.arange(1, H + 1, dtype=float)
     m2 = amp @ k**2  # >= max |g''|, per level
     m3 = amp @ k**3  # >= max |g'''|
-    n = _GRID_PER_HARMONIC * (2 * H + 1)
+    T, dT = _grid(H)
+    n = T.shape[1] - 1
     h = 2.0 * np.pi / n
-    g, dg = fourier.sample(rows, n), fourier.sample(dc, n)
-    which = np.repeat(np.arange(L), n)  # the level of every cell
-    a = np.tile(np.arange(n) * h, L)
+    g = rows @ T - levels[:, None]
+    dg = rows @ dT
+    which = np.repeat(np.arange(near.size), n)  # the level of every cell
+    a = np.tile(np.arange(n) * h, near.size)
     # cell i is [tau_i, tau_(i+1)], the last one wrapping round to 2 pi
-    ga = (g - levels[:, None]).ravel()
-    gb = (np.roll(g, -1, axis=1) - levels[:, None]).ravel()
-    da, db = dg.ravel(), np.roll(dg, -1, axis=1).ravel()
+    ga, gb = g[:, :-1].ravel(), g[:, 1:].ravel()
+    da, db = dg[:, :-1].ravel(), dg[:, 1:].ravel()
     found: list[tuple[np.ndarray, ...]] = []
     grazing: list[tuple[np.ndarray, np.ndarray]] = []
-    while a.size:
+    while True:
         b = a + h
         bound2, bound3 = 0.125 * h * h * m2[which], 0.125 * h * h * m3[which]
         change = (ga > 0.0) != (gb > 0.0)
@@ -196,6 +210,8 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         take = change & monotone
         found.append((a[take], b[take], ga[take], gb[take], which[take]))
         rest = ~(take | empty | monotone)
+        if not rest.any():
+            break
         leaf = rest & ((bound2 <= rounding[which]) | (np.count_nonzero(rest) > _MAX_CELLS))
         # nothing more to certify in floating point: a sign change still brackets a root (an
         # odd number of them within one rounding-sized cell), no sign change is a tangency
@@ -204,6 +220,8 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         touch = leaf & ~change
         grazing.append((a[touch] + 0.5 * h, which[touch]))
         rest &= ~leaf
+        if not rest.any():
+            break
         a, ga, gb, da, db, which = (v[rest] for v in (a, ga, gb, da, db, which))
         h *= 0.5
         mid = a + h
@@ -215,8 +233,11 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
     lo, hi, glo, ghi, owner = (np.concatenate(v) for v in zip(*found))
     roots = np.mod(fourier.bracketed_roots(rows[owner], levels[owner], lo, hi, glo, ghi),
                    2.0 * np.pi) if lo.size else lo
-    gz, gz_owner = (np.concatenate(v) for v in zip(*grazing))
-    return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i])) for i in range(L)]
+    gz, gz_owner = (np.concatenate(v) for v in zip(*grazing)) if grazing else \
+        (np.empty(0), np.empty(0, int))
+    for j, i in enumerate(near):
+        out[i] = (np.sort(roots[owner == j]), np.sort(gz[gz_owner == j]))
+    return out
 
 
 def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -306,8 +327,6 @@ class _Stages:
     def exponentials(self, slopes: np.ndarray, dt: np.ndarray) -> np.ndarray:
         """expm(A_i dt_i) for the exact law's constant stages, slopes (k, couplings) (each
         alpha or 1), over dt (k,)."""
-        n2 = 2 * self.n
-        E = np.empty((dt.size, n2, n2))
         # one stage per distinct row; the exact law's slopes are alpha or 1, so a bit per
         # coupling (slope not 1) tells the rows apart (np.unique over rows cost more than the
         # rest of this)
@@ -316,12 +335,18 @@ class _Stages:
         else:
             code = np.unique(slopes, axis=0, return_inverse=True)[1].ravel()
         stages, first, which = np.unique(code, return_index=True, return_inverse=True)
-        for j in range(stages.size):
+        decs = [self._decomposition(slopes[i]) for i in first]
+        if all(d is not None for d in decs):
+            # every interval at once: its stage's V diag(exp(lambda dt)) V^-1 in one batched
+            # product (a product per stage cost four times as much on the 10-inertia chain)
+            lam, V, Vinv = (np.stack([d[j] for d in decs])[which] for j in range(3))
+            return ((V * np.exp(dt[:, None] * lam)[:, None, :]) @ Vinv).real
+        n2 = 2 * self.n
+        E = np.empty((dt.size, n2, n2))
+        for j, dec in enumerate(decs):
             rows = np.flatnonzero(which == j)
-            pattern = slopes[first[j]]
-            dec = self._decomposition(pattern)
             if dec is None:
-                E[rows] = expm(self.at(pattern[None]) * dt[rows, None, None])
+                E[rows] = expm(self.at(slopes[first[j]][None]) * dt[rows, None, None])
                 continue
             lam, V, Vinv = dec
             E[rows] = ((V[None] * np.exp(np.multiply.outer(dt[rows], lam))[:, None, :])
@@ -401,7 +426,8 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     tau_x, owner_x, side_x = cat(times), cat(owner, int), cat(side, int)
     order = np.argsort(tau_x, kind="stable")
     tau_x, owner_x, side_x = tau_x[order], owner_x[order], side_x[order]
-    edges = np.unique(np.concatenate([[0.0], tau_x, [2.0 * np.pi]]))
+    # tau_x is sorted within [0, 2 pi): coincident crossings give empty intervals, dropped
+    edges = np.concatenate([[0.0], tau_x, [2.0 * np.pi]])
     width = np.diff(edges)
     keep = width > 0.0
     left, width = edges[:-1][keep], width[keep]
@@ -433,9 +459,11 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         method = "magnus4"
     Phi = _ordered_product(E)
     mu = np.linalg.eigvals(Phi)
-    mu = mu[np.argsort(-np.abs(mu), kind="stable")]
-    _, logdet = np.linalg.slogdet(Phi)
-    liouville = float(abs(logdet + st.damping_trace * period))
+    size = np.abs(mu)
+    mu = mu[np.argsort(-size, kind="stable")]
+    # Liouville's product of the multipliers themselves (what a selection would be judged by)
+    with np.errstate(divide="ignore"):
+        liouville = float(abs(np.sum(np.log(size)) + st.damping_trace * period))
     graze = np.sort(cat(grazes)) * dt_dtau
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze, period, liouville,
                            method, int(E.shape[0]))
