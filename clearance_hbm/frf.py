@@ -260,7 +260,7 @@ class _Tracer:
         k = m.multipliers.size
         return OrbitFloquet(m.exponents, m.multipliers, np.zeros((0, k), complex),
                             np.zeros(k), m.liouville_error, method="monodromy",
-                            crossings=m.crossings.size)
+                            crossings=m.crossings.size, grazing=m.grazing.size)
 
     def monitors(self, retired: bool = False) -> tuple[Callable | None, Callable | None]:
         """(monitor, exact) of one branch for the engine: None, None without stability; the
@@ -276,7 +276,7 @@ class _Tracer:
                 2 * self.hb.nvar >= SCREEN_FROM:
             screen = Screen(lambda cp: self.orbit_floquet(cp.y),
                             lambda cp: self.hill_floquet(cp.y, cp.jacobian),
-                            lambda data: data.method == "hill", ScreenOptions(),
+                            lambda data: data.method == "hill" or _linear(data), ScreenOptions(),
                             lambda data: data.crossings,
                             lambda data: not data.liouville_error > LIOUVILLE_TOL, retired)
             return screen, screen.exact
@@ -425,9 +425,18 @@ class _Tracer:
 
 @dataclass(frozen=True)
 class OrbitFloquet(FloquetResult):
-    """Multipliers from the orbit monodromy, with its number of transition crossings."""
+    """Multipliers from the orbit monodromy, with its numbers of transition crossings and of
+    tangencies (formulation.monodromy)."""
 
     crossings: int = 0
+    grazing: int = 0
+
+
+def _linear(f: FloquetResult) -> bool:
+    """An orbit monodromy without crossings or tangencies: the linear system's orbit, which the
+    harmonic balance resolves exactly (its residual is linear there), and its monodromy
+    expm(A T), exact too: no other method can check it."""
+    return isinstance(f, OrbitFloquet) and f.crossings == 0 and f.grazing == 0
 
 
 def _pd_test(f: FloquetResult) -> float:

@@ -37,6 +37,11 @@ product exactly). Such a check says nothing about the agreement: the cheap resul
 that point, the check's max |mu| and signature are kept (d counted as 0), and the cheap result
 stands without checks for the next 2, 4, ... ``max_quiet`` points (doubling while the checks
 stay inconsistent), after which the exact method runs where the next check is due.
+Where the cheap result is exact itself (``is_exact``: for the orbit monodromy, an orbit without
+transition crossings or tangencies, which is the linear system's, where the orbit and its
+monodromy are exact and Hill's selection adds nothing), it stands without a check and the next
+point where it is not is checked as a first one (on the 10-inertia chain at Omega 0.2 such a
+check was the curve's first Hill eigenproblem, and it counted towards Hill's consistent results).
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.exact`, which the continuation engine calls there) and
 the change is located with the exact method at every trial point, so special points are the
@@ -53,7 +58,10 @@ frequency response does so for a branch switched from a retired one where the ex
 fails its check at the bifurcation itself (the new branch's first points are the parent's
 orbit). On the 10-inertia chain at H 12 this left 10 of Hill's 450 x 450 eigenproblems on the
 primary branch, against 34, and none of the 882 x 882 ones on the period-2 branch, against
-10 (7 of which had failed the check), with the same special points and verdicts.
+10 (7 of which had failed the check), with the same special points and verdicts; with the
+orbits without contacts left unchecked, 6 (Hill retired after 2 results that held and 3 that
+failed, at Omega 0.71012 instead of 0.74552), the same 7 special points within 2.2e-16 and
+the same verdict at all 1170 counted points.
 """
 
 from __future__ import annotations
@@ -109,7 +117,8 @@ class ScreenOptions:
 
 class Screen:
     """The monitor of one branch: call it at every point; :meth:`exact` where only the exact
-    method will do. ``is_exact(data)`` tells an exact result from a cheap one; ``signature``
+    method will do. ``is_exact(data)`` tells an exact result from a cheap one (a cheap result
+    can be exact too, where its method is: it then stands as the exact one); ``signature``
     (optional) reads the structure of a cheap result that must not change without a check;
     ``reliable`` is the exact result's consistency check; ``retired``: the exact method is
     not to be tried on this branch (the cheap result everywhere, unless it returns None)."""
@@ -163,6 +172,11 @@ class Screen:
             self._skip = 0
         cheap = self._cheap(cp)
         self.cheap_count += 1
+        if cheap is not None and self._is_exact(cheap):
+            # exact itself (the orbit monodromy of an orbit without contacts): nothing to
+            # check; the next point that is not exact is checked as a first one
+            self._check = None
+            return cheap
         if self.retired and cheap is not None:
             return cheap
         if self._quiet > 0 and cheap is not None:

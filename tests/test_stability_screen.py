@@ -115,6 +115,29 @@ def test_exact_reuses_exact_data():
     assert s.exact(cp).method == "exact" and fake.calls == [0]
 
 
+def test_a_cheap_result_that_is_exact_itself_stands_without_a_check():
+    """Where the cheap result is exact itself (the orbit monodromy of an orbit without
+    contacts), it stands, at points and at events, without the exact method; the next point
+    where it is not exact is checked as a first one, even with the signature of the last
+    check."""
+    cheap = [_result(0.5, "cheap"), _result(0.5, "linear", crossings=0),
+             _result(0.5, "linear", crossings=0), _result(0.52, "cheap"),
+             _result(0.52, "cheap")]
+    exact = [_result(c.max_abs, "exact", c.crossings) for c in cheap]
+    fake = _Fake(cheap, exact)
+    s = Screen(lambda cp: cheap[int(cp.y[0])],
+               lambda cp: fake.calls.append(int(cp.y[0])) or exact[int(cp.y[0])],
+               lambda d: d.method in ("exact", "linear"), ScreenOptions(),
+               lambda d: d.crossings, lambda d: d.liouville_error <= 0.01)
+    got = [s(_cp(i)).method for i in range(len(cheap))]
+    assert got == ["exact", "linear", "linear", "exact", "cheap"]
+    assert fake.calls == [0, 3] and s.reasons == {"first": 2}
+    assert (s.consistent, s.unreliable) == (2, 0)  # exact cheap results are not counted
+    cp = _cp(1)
+    cp.data = cheap[1]
+    assert s.exact(cp) is cheap[1] and fake.calls == [0, 3]
+
+
 def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_check():
     """At the ends of a sign change the exact method runs; where it misses its consistency
     check (Liouville's product) the cheap result decides instead, and that starts a quiet run
@@ -323,3 +346,43 @@ def test_crossing_exponent_locates_the_same_special_points_with_fewer_eigenprobl
     assert mine and [k for k, _ in mine] == [k for k, _ in theirs]
     assert max(abs(x - y) for (_, x), (_, y) in zip(mine, theirs)) < 1e-9 * wr
     assert with_locator < calls["hill"], (with_locator, calls["hill"])
+
+
+def test_a_chain_orbit_without_contacts_takes_its_closed_form_monodromy_without_hill():
+    """On the 10-inertia chain below its first contact (Omega 0.2-0.25 at H 12) every orbit
+    is the linear system's: the stored multipliers are the eigenvalues of expm(A T) of the
+    linear system (closed form), and Hill's eigenproblem never runs."""
+    from scipy.linalg import expm
+
+    import clearance_hbm.frf as frf
+    from benchmarks.bench_foundation import ten_dof_chain
+    from formulation.equations import numeric_equations
+
+    model = ten_dof_chain(0.1)
+    w = model.reference_frequency()
+    calls = []
+    original = frf._Tracer.hill_floquet
+
+    def counted(self, y, jacobian=None):
+        calls.append(1)
+        return original(self, y, jacobian)
+
+    frf._Tracer.hill_floquet = counted
+    try:
+        r = frequency_response(model, 0.2 * w, 0.25 * w, HBSettings(12, 256), FRFOptions())
+    finally:
+        frf._Tracer.hill_floquet = original
+    assert calls == [] and len(r.branches) == 1 and len(r.branches[0].points) > 5
+    eq = numeric_equations(model)
+    n = model.ndof
+    Minv = np.linalg.inv(eq.M)
+    for pt in r.branches[0].points:
+        # every clearance stays on one side of its transitions: its slope there throughout
+        K = eq.K + sum(cp.clearance.slope(np.array([cp.selector @ pt.coefficients[:, 0]]))[0]
+                       * np.outer(cp.direction * cp.stiffness, cp.selector)
+                       for cp in eq.couplings)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ eq.C]])
+        closed = np.linalg.eigvals(expm(A * 2.0 * np.pi / pt.omega))
+        gap = np.abs(pt.multipliers[:, None] - closed[None, :])
+        assert pt.multipliers.size == closed.size == 2 * n
+        assert max(gap.min(axis=0).max(), gap.min(axis=1).max()) < 1e-10
