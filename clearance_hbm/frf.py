@@ -483,16 +483,23 @@ def embed(coefficients: np.ndarray, factor: int = 2) -> np.ndarray:
 
 def doubling_direction(f: FloquetResult, ndof: int, harmonics: int, samples: int) -> np.ndarray:
     """Coefficients (ndof, 4H+1) in harmonics of nu/2 of the critical motion at a period
-    doubling: Re or Im of e^(i nu t/2) p(t), p the Hill eigenvector of the multiplier nearest -1
-    (one is a multiple of the other), sampled and projected; unit max-norm, its largest
-    coefficient +1. The eigenvector's sign and phase are LAPACK's and can flip with the point's
-    last digits; the convention fixes which of the two period-2q copies (half a period apart,
-    the same orbit) the switched branch follows, so that a rerun follows the same one."""
+    doubling: Re or Im of e^(lambda t) p(t) = e^(i m nu t/2) p(t), p the Hill eigenvector of
+    the multiplier nearest -1 and lambda = i m nu / 2 its eigenvalue (m odd: the selection
+    takes the copy at +nu/2 or its conjugate at -nu/2, equally centred, as LAPACK's last digits
+    order them; with m = 1 for the conjugate, Re and Im were two different motions and the
+    switched branch started off its direction: Fig. 14's first doubling at H 12). Re and Im are
+    then multiples of one real motion; the larger, sampled and projected; unit max-norm, its
+    largest coefficient +1. The eigenvector's sign and phase are LAPACK's and can flip with the
+    point's last digits; the convention fixes which of the two period-2q copies (half a period
+    apart, the same orbit) the switched branch follows, so that a rerun follows the same one."""
     k = int(np.argmin(np.abs(f.multipliers + 1.0)))
     v = f.vectors[:, k].reshape(ndof, 2 * harmonics + 1)
+    half = abs(float(f.exponents[k].imag))  # nu / 2: the exponent is on its line
+    raw = f.exponents[k] if f.eigenvalues is None else f.eigenvalues[k]
+    m = round(float(raw.imag) / half) if half > 0 else 1
     tau = fourier.sample_times(2 * samples)  # child time tau' = nu t / 2
     p = v @ fourier.basis(harmonics, 2.0 * tau).T  # p(t) at nu t = 2 tau'
-    z = np.exp(1j * tau) * p
+    z = np.exp(1j * m * tau) * p
     part = z.real if np.linalg.norm(z.real) >= np.linalg.norm(z.imag) else z.imag
     c = fourier.project(part, 2 * harmonics)
     return c / c.flat[int(np.argmax(np.abs(c)))]

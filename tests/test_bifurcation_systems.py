@@ -457,6 +457,26 @@ def test_period_doubling_direction_matches_frf_switching_direction(fig12_doublin
     assert cos > 0.999, cos
 
 
+def test_doubling_direction_does_not_depend_on_which_conjugate_hill_selected(fig12_doublings):
+    """The selection takes the doubling's exponent at +nu/2 or its conjugate at -nu/2 (equally
+    centred, ordered by LAPACK's last digits); either gives the doubled Jacobian's odd null
+    vector (PeriodDoublingSystem.critical_direction, its own equations)."""
+    from dataclasses import replace
+
+    from clearance_hbm.frf import doubling_direction
+    model, pds = fig12_doublings
+    system = PeriodDoublingSystem(model, SETTINGS, parameter="alpha")
+    y = system.solve(system.start(pds[0].coefficients.ravel(), pds[0].omega)).y
+    mine = system.critical_direction(y).ravel()
+    fl = system.floquet(y)
+    conjugate = replace(fl, exponents=fl.exponents.conj(), multipliers=fl.multipliers.conj(),
+                        vectors=fl.vectors.conj(), eigenvalues=fl.eigenvalues.conj())
+    for f in (fl, conjugate):
+        theirs = doubling_direction(f, 1, SETTINGS.harmonics, SETTINGS.samples).ravel()
+        cos = abs(mine @ theirs) / (np.linalg.norm(mine) * np.linalg.norm(theirs))
+        assert cos > 0.999, cos
+
+
 # -- Neimark-Sacker (multi-DOF) --------------------------------------------------------------------
 NS_RANGE = (0.80, 0.84)  # Omega: two Neimark-Sacker points on the clutch-and-gear chain
 
