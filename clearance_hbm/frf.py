@@ -53,7 +53,7 @@ from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
-from formulation.monodromy import orbit_monodromy
+from formulation.monodromy import one_blas_thread, orbit_monodromy
 from formulation.residual import HBSettings, buffered
 from formulation.resources import check_memory
 
@@ -556,7 +556,9 @@ def curve(problem: HBProblem, start: float, end: float, options: FRFOptions = FR
         raise InputError("options must be an FRFOptions")
     if options.blas_threads is None:
         return _curve(problem, start, end, options, progress, initial)
-    with threadpool_limits(limits=options.blas_threads, user_api="blas"):
+    # one thread: the orbit monodromy's own limit is then held already
+    with (one_blas_thread() if options.blas_threads == 1 else
+          threadpool_limits(limits=options.blas_threads, user_api="blas")):
         return _curve(problem, start, end, options, progress, initial)
 
 

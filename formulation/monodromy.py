@@ -73,8 +73,10 @@ tr Omega = -h tr(M^-1 C), so Liouville's product is exact here as well.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Iterator
 
 import numpy as np
 from scipy.linalg import expm
@@ -95,6 +97,9 @@ _EIGEN_STAGES = 256  # stages whose eigendecompositions are kept, per model (abo
 _THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
 
 
+_HELD = [0]  # how many one_blas_thread contexts are open (BLAS is limited process-wide)
+
+
 def _one_blas_thread():
     """A context with BLAS limited to one thread. The matrices here are 2 ndof square (a few
     dozen rows at most), where threads only cost: on a loaded machine, OpenBLAS threads that
@@ -103,6 +108,19 @@ def _one_blas_thread():
     if not _THREADS:
         _THREADS.append(ThreadpoolController())
     return _THREADS[0].limit(limits=1, user_api="blas")
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS limited to one thread for a whole computation (a frequency response), within which
+    :func:`orbit_monodromy` does not switch again: on the 10-inertia chain's curve its own
+    switch cost 75 us an orbit, 0.08 s over 1080 orbits (measured)."""
+    with _one_blas_thread():
+        _HELD[0] += 1
+        try:
+            yield
+        finally:
+            _HELD[0] -= 1
 
 
 @dataclass(frozen=True)
@@ -398,6 +416,8 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     a = _check_coefficients(model, coefficients)
     if steps is not None:
         steps = check_int("steps", steps, 1)
+    if _HELD[0]:
+        return _monodromy(_stages(model), omega, a, q, steps)
     with _one_blas_thread():
         return _monodromy(_stages(model), omega, a, q, steps)
 
@@ -475,4 +495,5 @@ def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:
                            steps)
 
 
-__all__ = ["MonodromyResult", "orbit_monodromy", "series_roots", "solution_monodromy"]
+__all__ = ["MonodromyResult", "one_blas_thread", "orbit_monodromy", "series_roots",
+           "solution_monodromy"]

@@ -522,3 +522,24 @@ def test_bad_input_names_the_parameter():
         warnings.simplefilter("error")
         r = orbit_monodromy(model, 0.7, np.array([0.0, 0.01, 0.0]))  # never leaves the stage
     assert r.crossings.size == 0 and r.steps == 1
+
+
+def test_one_blas_thread_holds_the_limit_for_the_orbits_within():
+    """Within monodromy.one_blas_thread (a frequency response holds it) BLAS runs on one
+    thread and orbit_monodromy does not switch again; outside, the limit is as it was."""
+    from threadpoolctl import threadpool_info
+
+    from formulation import monodromy
+
+    def blas_threads():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    model = get_case("fig14")
+    sol = solve_point(model, 0.686 * model.reference_frequency())
+    before = blas_threads()
+    outside = orbit_monodromy(model, sol.omega, sol.coefficients)
+    with monodromy.one_blas_thread():
+        assert blas_threads() == {1} and monodromy._HELD[0] == 1
+        inside = orbit_monodromy(model, sol.omega, sol.coefficients)
+    assert blas_threads() == before and monodromy._HELD[0] == 0
+    np.testing.assert_array_equal(inside.multipliers, outside.multipliers)
