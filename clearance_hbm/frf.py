@@ -53,7 +53,7 @@ from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
-from formulation.monodromy import one_blas_thread, orbit_monodromy
+from formulation.monodromy import MonodromyResult, one_blas_thread, orbit_monodromy
 from formulation.residual import HBSettings, buffered
 from formulation.resources import check_memory
 
@@ -257,10 +257,7 @@ class _Tracer:
         coeffs = y[:-1].reshape(self.ndof, self.settings.size)
         m = orbit_monodromy(model, w, coeffs, self.settings.subharmonic)
         self.orbit_evaluations += 1
-        k = m.multipliers.size
-        return OrbitFloquet(m.exponents, m.multipliers, np.zeros((0, k), complex),
-                            np.zeros(k), m.liouville_error, method="monodromy",
-                            crossings=m.crossings.size, grazing=m.grazing.size)
+        return OrbitFloquet.of(m)
 
     def monitors(self, retired: bool = False) -> tuple[Callable | None, Callable | None]:
         """(monitor, exact) of one branch for the engine: None, None without stability; the
@@ -426,17 +423,27 @@ class _Tracer:
 @dataclass(frozen=True)
 class OrbitFloquet(FloquetResult):
     """Multipliers from the orbit monodromy, with its numbers of transition crossings and of
-    tangencies (formulation.monodromy)."""
+    tangencies, and whether it is the product of exact exponentials (every clearance exact) or
+    a quadrature (a regularised one: formulation.monodromy)."""
 
     crossings: int = 0
     grazing: int = 0
+    piecewise: bool = True
+
+    @classmethod
+    def of(cls, m: MonodromyResult) -> "OrbitFloquet":
+        k = m.multipliers.size
+        return cls(m.exponents, m.multipliers, np.zeros((0, k), complex), np.zeros(k),
+                   m.liouville_error, method="monodromy", crossings=m.crossings.size,
+                   grazing=m.grazing.size, piecewise=m.method == "piecewise-exact")
 
 
 def _linear(f: FloquetResult) -> bool:
-    """An orbit monodromy without crossings or tangencies: the linear system's orbit, which the
-    harmonic balance resolves exactly (its residual is linear there), and its monodromy
-    expm(A T), exact too: no other method can check it."""
-    return isinstance(f, OrbitFloquet) and f.crossings == 0 and f.grazing == 0
+    """An orbit monodromy of exact clearances without crossings or tangencies: the linear
+    system's orbit, which the harmonic balance resolves exactly (its residual is linear there),
+    and its monodromy expm(A T), exact too: no other method can check it. (A regularised law
+    has no crossings anywhere and stays nonlinear.)"""
+    return isinstance(f, OrbitFloquet) and f.piecewise and f.crossings == 0 and f.grazing == 0
 
 
 def _pd_test(f: FloquetResult) -> float:

@@ -386,3 +386,26 @@ def test_a_chain_orbit_without_contacts_takes_its_closed_form_monodromy_without_
         gap = np.abs(pt.multipliers[:, None] - closed[None, :])
         assert pt.multipliers.size == closed.size == 2 * n
         assert max(gap.min(axis=0).max(), gap.min(axis=1).max()) < 1e-10
+
+
+def test_only_an_exact_law_without_contacts_is_taken_as_exact():
+    """The orbit monodromy of an orbit without crossings stands as exact only for exact
+    clearances: a regularised law has no crossings anywhere and stays nonlinear (its
+    monodromy a quadrature), so Hill keeps checking it."""
+    from dataclasses import replace
+
+    import clearance_hbm.frf as frf
+    from benchmarks.bench_foundation import ten_dof_chain
+    from clearance_hbm.point import solve_point
+
+    exact = ten_dof_chain(0.1)
+    smooth = replace(exact, connections=tuple(
+        replace(c, clearance=replace(c.clearance, sharpness=60.0))
+        if hasattr(c, "clearance") else c for c in exact.connections))
+    got = []
+    for model in (exact, smooth):
+        w = 0.2 * model.reference_frequency()
+        sol = solve_point(model, w, HBSettings(12, 256))
+        m = frf.orbit_monodromy(model, w, sol.coefficients)
+        got.append((m.crossings.size, m.method, frf._linear(frf.OrbitFloquet.of(m))))
+    assert got == [(0, "piecewise-exact", True), (0, "magnus4", False)]
