@@ -2,12 +2,13 @@
 the previous main, the stability's overhead, and the Hill exponent-selection changes along the
 10-inertia chain.
 
-Every curve runs in a fresh process (its Functions built by a short curve at each end first,
-outside the timing); this tree and the baseline alternate, REPEAT times each, and the ratios
-are of the minimum and of the median seconds measured in this one run (machine-dependent:
-compare the ratios). Printed per run: seconds, points, R-and-Jacobian evaluations per point, Hill
-eigenproblems and orbit monodromies per point, special points, and the worst Liouville mismatch
-|log|prod mu| + tr(M^-1 C) T| of each method's results along the curve.
+Every curve runs in a fresh process (its Functions built by a short curve first, outside the
+timing, and one at the high end where the first needed no Hill); this tree and the baseline
+alternate, REPEAT times each, and the ratios are of the minimum and of the median seconds
+measured in this one run (machine-dependent: compare the ratios). Printed per run: seconds,
+points, R-and-Jacobian evaluations per point, Hill eigenproblems and orbit monodromies per
+point, special points, and the worst Liouville mismatch |log|prod mu| + tr(M^-1 C) T| of each
+method's results along the curve.
 
   0. per-point stability verdicts (where | |mu| - 1 | > 0.02) and special points of this tree
      against the baseline on Case 2 (Omega 0.2-1.6), Fig. 14 (0.2-1.5) and Fig. 12 (1.0-1.9),
@@ -65,10 +66,11 @@ options = frf.FRFOptions(**{k: v for k, v in opts.items() if k in fields})
 model = ten_dof_chain(0.1) if case == "chain" else cases.get_case(case)
 w = model.reference_frequency()
 settings = HBSettings(H, N)
-# builds, at both ends: an orbit without contacts (the chain at its low end) needs no Hill, so
-# Hill's Functions are built where the orbits have them
+# builds; an orbit without contacts (the chain at its low end) needs no Hill, so where the low
+# end ran none, Hill's Functions are built at the high end
 frf.frequency_response(model, lo * w, (lo + 0.02) * w, settings, options)
-frf.frequency_response(model, (hi - 0.02) * w, hi * w, settings, options)
+if options.stability and not counts["hill"]:
+    frf.frequency_response(model, (hi - 0.02) * w, hi * w, settings, options)
 counts.update(hill=0, orbit=0, tracked=0)
 worst.update(hill=0.0, orbit=0.0, tracked=0.0)
 t = time.perf_counter()
