@@ -275,7 +275,7 @@ class _Tracer:
                             lambda cp: self.hill_floquet(cp.y, cp.jacobian),
                             lambda data: data.method == "hill" or _linear(data), ScreenOptions(),
                             lambda data: data.crossings,
-                            lambda data: not data.liouville_error > LIOUVILLE_TOL, retired)
+                            _consistent, retired)
             return screen, screen.exact
         return (lambda cp: self.floquet(cp.y, cp.jacobian)), None
 
@@ -321,8 +321,7 @@ class _Tracer:
             return fl
 
         return Screen(cheap, exact, lambda data: data.method == "hill", ScreenOptions(),
-                      reliable=lambda data: not data.liouville_error > LIOUVILLE_TOL,
-                      retired=retired)
+                      reliable=_consistent, retired=retired)
 
     def critical_locator(self, kind: str) -> Callable[[ContinuationPoint, ContinuationPoint],
                                                       tuple[Callable, float, float] | None]:
@@ -436,6 +435,12 @@ class OrbitFloquet(FloquetResult):
         return cls(m.exponents, m.multipliers, np.zeros((0, k), complex), np.zeros(k),
                    m.liouville_error, method="monodromy", crossings=m.crossings.size,
                    grazing=m.grazing.size, piecewise=m.method == "piecewise-exact")
+
+
+def _consistent(f: FloquetResult) -> bool:
+    """Do the multipliers hold Liouville's product to LIOUVILLE_TOL (NaN, not checked, holds)?
+    Hill's set that misses it has a wrong selection of exponents."""
+    return not f.liouville_error > LIOUVILLE_TOL
 
 
 def _linear(f: FloquetResult) -> bool:
@@ -910,7 +915,7 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
         return _why_no_doubled_branch(child, parent, sp)
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,
                     origin=parent.special.index(sp), vary=parent.vary)
-    return branch, start[0], start[1], bool(fl.liouville_error > LIOUVILLE_TOL)
+    return branch, start[0], start[1], not _consistent(fl)
 
 
 def _why_no_doubled_branch(child: _Tracer, parent: Branch, sp: SpecialPoint) -> str:

@@ -233,14 +233,17 @@ class Screen:
         so started, take the cheap result without trying the exact method again."""
         if cp.data is not None and self._is_exact(cp.data):
             return cp.data
-        if self._quiet > 0 or self.retired:
-            cheap = cp.data if cp.data is not None else self._cheap(cp)
-            if cheap is not None:
-                self.cheap_count += cp.data is None
-                return cheap
+        quiet = self._quiet > 0 or self.retired
+        cheap = cp.data
+        if cheap is None and quiet:
+            cheap = self._cheap(cp)
+            self.cheap_count += 1
+        if quiet and cheap is not None:
+            return cheap
         self.exact_count += 1
         exact = self._exact(cp)
         if self._holds(exact):
             return exact
-        cheap = cp.data if cp.data is not None else self._cheap(cp)
+        if cheap is None and not quiet:  # not tried yet (where it was, it could not stand in)
+            cheap = self._cheap(cp)
         return exact if cheap is None else cheap

@@ -73,7 +73,7 @@ tr Omega = -h tr(M^-1 C), so Liouville's product is exact here as well.
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Iterator
@@ -305,6 +305,14 @@ class _Stages:
                                for cp in eq.couplings]).reshape(len(eq.couplings), n, n)
         self.selectors = np.array([cp.selector for cp in eq.couplings]
                                   ).reshape(len(eq.couplings), n)
+        # (coupling, side, level) of every transition of an exact clearance; the open side of
+        # a one-sided contact (an infinite gap) has nothing to cross
+        self.crossed = [(e, lev, level) for e, cp in enumerate(eq.couplings)
+                        if cp.clearance.exact
+                        for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus))
+                        if math.isfinite(level)]
+        self.levels = np.array([level for _, _, level in self.crossed])
+        self.smooth = [e for e, cp in enumerate(eq.couplings) if not cp.clearance.exact]
         self._eigen: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
 
     def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -352,7 +360,7 @@ class _Stages:
             code = (slopes != 1.0) @ (1 << np.arange(slopes.shape[1], dtype=np.int64))
         else:
             code = np.unique(slopes, axis=0, return_inverse=True)[1].ravel()
-        stages, first, which = np.unique(code, return_index=True, return_inverse=True)
+        _, first, which = np.unique(code, return_index=True, return_inverse=True)
         decs = [self._decomposition(slopes[i]) for i in first]
         if all(d is not None for d in decs):
             # every interval at once: its stage's V diag(exp(lambda dt)) V^-1 in one batched
@@ -416,9 +424,7 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     a = _check_coefficients(model, coefficients)
     if steps is not None:
         steps = check_int("steps", steps, 1)
-    if _HELD[0]:
-        return _monodromy(_stages(model), omega, a, q, steps)
-    with _one_blas_thread():
+    with nullcontext() if _HELD[0] else _one_blas_thread():
         return _monodromy(_stages(model), omega, a, q, steps)
 
 
@@ -431,13 +437,9 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
 
     # crossings of the exact couplings, in tau, merged over couplings and levels
     times, owner, side, grazes = [], [], [], []
-    crossed = [(e, lev, level) for e, cp in enumerate(st.couplings) if cp.clearance.exact
-               # the open side of a one-sided contact (an infinite gap) has nothing to cross
-               for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus)) if math.isfinite(level)]
-    if crossed:
-        found = _level_roots(u[[e for e, _, _ in crossed]],
-                             np.array([level for _, _, level in crossed]))
-        for (e, lev, _), (r, gz) in zip(crossed, found):
+    if st.crossed:
+        found = _level_roots(u[[e for e, _, _ in st.crossed]], st.levels)
+        for (e, lev, _), (r, gz) in zip(st.crossed, found):
             times.append(r)
             owner.append(np.full(r.size, e))
             side.append(np.full(r.size, lev))
@@ -452,7 +454,7 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     keep = width > 0.0
     left, width = edges[:-1][keep], width[keep]
 
-    smooth = [e for e, cp in enumerate(st.couplings) if not cp.clearance.exact]
+    smooth = st.smooth
     if not smooth:
         # constant A on each interval: its stage read off the series at the interval's middle
         # (robust to coincident or duplicated crossing times, which give empty intervals)
@@ -460,10 +462,9 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         method = "piecewise-exact"
     else:
         if steps is None:
-            D = fourier.derivative(H).T
-            grid = _GRID_PER_HARMONIC * (2 * H + 1)
-            speed = max(float(np.max(np.abs(fourier.sample(u[e] @ D, grid))))
-                        * st.couplings[e].clearance.sharpness for e in smooth)
+            dT = _grid(H)[1]  # |u'| on the roots' grid
+            speed = max(float(np.max(np.abs(u[e] @ dT))) * st.couplings[e].clearance.sharpness
+                        for e in smooth)
             # the slope's transition lasts ~ 1/(sharpness |u'|) in tau
             steps = max(16 * (2 * H + 1),
                         math.ceil(_MAGNUS_PER_TRANSITION * 2.0 * np.pi * speed))

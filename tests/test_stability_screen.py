@@ -34,10 +34,10 @@ class _Fake:
     def __init__(self, cheap, exact):
         self.cheap, self.exact, self.calls = cheap, exact, []
 
-    def screen(self, options=ScreenOptions(), retired=False):
+    def screen(self, options=ScreenOptions(), retired=False, exact_methods=("exact",)):
         return Screen(lambda cp: self.cheap[int(cp.y[0])],
                       lambda cp: self.calls.append(int(cp.y[0])) or self.exact[int(cp.y[0])],
-                      lambda d: d.method == "exact", options, lambda d: d.crossings,
+                      lambda d: d.method in exact_methods, options, lambda d: d.crossings,
                       lambda d: d.liouville_error <= 0.01, retired=retired)
 
 
@@ -125,10 +125,7 @@ def test_a_cheap_result_that_is_exact_itself_stands_without_a_check():
              _result(0.52, "cheap")]
     exact = [_result(c.max_abs, "exact", c.crossings) for c in cheap]
     fake = _Fake(cheap, exact)
-    s = Screen(lambda cp: cheap[int(cp.y[0])],
-               lambda cp: fake.calls.append(int(cp.y[0])) or exact[int(cp.y[0])],
-               lambda d: d.method in ("exact", "linear"), ScreenOptions(),
-               lambda d: d.crossings, lambda d: d.liouville_error <= 0.01)
+    s = fake.screen(exact_methods=("exact", "linear"))
     got = [s(_cp(i)).method for i in range(len(cheap))]
     assert got == ["exact", "linear", "linear", "exact", "cheap"]
     assert fake.calls == [0, 3] and s.reasons == {"first": 2}
