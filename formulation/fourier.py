@@ -116,23 +116,29 @@ _ROOT_ITERATIONS = 60
 
 def series_at(c: np.ndarray, tau: np.ndarray, derivative: bool = False
               ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """The series c (2H+1,) at the points tau, and its tau-derivative if asked (one table of
-    cos and sin for both); c (m, 2H+1) with m points tau: row i at tau[i]."""
+    """The series c (2H+1,) at the points tau, and its tau-derivative if asked (one table for
+    both); c (m, 2H+1) with m points tau: row i at tau[i]."""
     tau = np.asarray(tau, dtype=float)
     k = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float)
+    if c.ndim == 2:
+        return _rows_at(c[:, 0], c[:, 1::2] - 1j * c[:, 2::2], k, tau, derivative)
     kt = np.multiply.outer(tau, k)
     cos, sin = np.cos(kt), np.sin(kt)
-    if c.ndim == 2:
-        value = c[:, 0] + np.einsum("ij,ij->i", cos, c[:, 1::2]) \
-            + np.einsum("ij,ij->i", sin, c[:, 2::2])
-        if not derivative:
-            return value
-        return value, np.einsum("ij,ij->i", cos, k * c[:, 2::2]) \
-            - np.einsum("ij,ij->i", sin, k * c[:, 1::2])
     value = c[0] + cos @ c[1::2] + sin @ c[2::2]
     if not derivative:
         return value
     return value, cos @ (k * c[2::2]) - sin @ (k * c[1::2])
+
+
+def _rows_at(c0: np.ndarray, z: np.ndarray, k: np.ndarray, tau: np.ndarray,
+             derivative: bool = True) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Row i of the series (c0_i, z_i = c_k - i s_k) at tau_i: Re z e^(i k tau) is
+    c_k cos + s_k sin, and its derivative Re(i k z e^(i k tau)) = -k Im(z e^(i k tau)), so one
+    complex exponential table and two reductions (half the calls of separate cos and sin
+    tables: these run at every Newton step of every crossing of an orbit monodromy)."""
+    terms = z * np.exp(1j * np.multiply.outer(tau, k))
+    value = c0 + terms.real.sum(axis=1)
+    return (value, -(terms.imag @ k)) if derivative else value
 
 
 def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -146,39 +152,40 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
     neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
     lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
     x = 0.5 * (lo + hi)
-    if ghi is not None:
-        # the chord's zero: within O(h^2 g''/g') of the root, two Newton steps fewer than
-        # the midpoint on the monodromy's grid cells (the bracket still safeguards)
-        ga, gb = np.where(neg, glo, ghi), np.where(neg, ghi, glo)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            chord = lo - ga * (hi - lo) / (gb - ga)
-        x = np.where(np.isfinite(chord) & ((chord - lo) * (chord - hi) <= 0.0), chord, x)
-    tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
+    rows = np.broadcast_to(c, (x.size, c.shape[-1]))
+    k = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float)
+    c0 = rows[:, 0] - level  # the level folded into the constant term
+    z = rows[:, 1::2] - 1j * rows[:, 2::2]
     # sum k^2 |X_k| >= max |g''|: Newton's next correction is at most curv step^2 / (2 |g'|),
     # so a step that makes it smaller than tol is the last one needed (one evaluation fewer)
-    k2 = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float) ** 2
-    curv = np.broadcast_to(amplitudes(c) @ k2, x.shape)
-    active = np.ones(x.size, dtype=bool)
-    for _ in range(_ROOT_ITERATIONS):
-        g, d = series_at(c if c.ndim == 1 else c[active], x[active], derivative=True)
-        g = g - level[active]
-        xa, la, ha = x[active], lo[active], hi[active]
-        with np.errstate(divide="ignore", invalid="ignore"):
+    curv = np.abs(z) @ (k * k)
+    tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
+    idx = np.arange(x.size)  # the brackets still iterating, and their data
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if ghi is not None:
+            # the chord's zero: within O(h^2 g''/g') of the root, two Newton steps fewer than
+            # the midpoint on the monodromy's grid cells (the bracket still safeguards)
+            ga, gb = np.where(neg, glo, ghi), np.where(neg, ghi, glo)
+            chord = lo - ga * (hi - lo) / (gb - ga)
+            x = np.where(np.isfinite(chord) & ((chord - lo) * (chord - hi) <= 0.0), chord, x)
+        xa = x
+        for _ in range(_ROOT_ITERATIONS):
+            g, d = _rows_at(c0, z, k, xa)
             step = g / d
-        newton = xa - step
-        # the step is tested against the bracket before x narrows it, so that a converged
-        # Newton step (landing on x itself) is not mistaken for one leaving the bracket
-        inside = np.isfinite(newton) & ((newton - la) * (newton - ha) <= 0.0)
-        pos = g > 0.0
-        ha, la = np.where(pos, xa, ha), np.where(pos, la, xa)
-        last = 0.5 * curv[active] * step * step <= tol * np.abs(d)
-        converged = (g == 0.0) | (inside & ((np.abs(step) <= tol) | last)) | \
-            (np.abs(ha - la) <= tol)
-        new = np.where(inside, newton, 0.5 * (la + ha))
-        x[active] = np.where(g == 0.0, xa, new)
-        lo[active], hi[active] = la, ha
-        idx = np.flatnonzero(active)
-        active[idx[converged]] = False
-        if not active.any():
-            break
+            newton = xa - step
+            # the step is tested against the bracket before x narrows it, so that a converged
+            # Newton step (landing on x itself) is not mistaken for one leaving the bracket
+            inside = np.isfinite(newton) & ((newton - lo) * (newton - hi) <= 0.0)
+            pos = g > 0.0
+            hi, lo = np.where(pos, xa, hi), np.where(pos, lo, xa)
+            converged = (g == 0.0) | (inside & ((np.abs(step) <= tol) |
+                                                (0.5 * curv * step * step <= tol * np.abs(d)))) \
+                | (np.abs(hi - lo) <= tol)
+            xa = np.where(g == 0.0, xa, np.where(inside, newton, 0.5 * (lo + hi)))
+            if converged.all():
+                x[idx] = xa
+                break
+            x[idx[converged]] = xa[converged]
+            keep = ~converged
+            idx, xa, lo, hi, c0, z, curv = (v[keep] for v in (idx, xa, lo, hi, c0, z, curv))
     return x

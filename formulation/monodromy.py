@@ -79,7 +79,7 @@ from functools import lru_cache
 from typing import Iterator
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, get_lapack_funcs
 from threadpoolctl import ThreadpoolController
 
 from . import fourier
@@ -94,6 +94,10 @@ _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (
 _EIGEN_CONDITION = 1e4  # largest cond(V) of a stage's eigenvectors used for its exponentials
 _EIGEN_STAGES = 256  # stages whose eigendecompositions are kept, per model (about 13 kB each
 # at 10 DOF); further stages take scipy's expm
+_CODED_COUPLINGS = 10  # stages looked up by code up to this many couplings
+# LAPACK's eigenvalues without numpy.linalg.eigvals' checks and conversions (about 15 us
+# of its 85 on the 10-inertia chain's 20 x 20 monodromy)
+_GEEV = get_lapack_funcs("geev", dtype=np.float64)
 _THREADS: list[ThreadpoolController] = []  # built on first use, once the BLAS libraries are loaded
 
 
@@ -181,18 +185,31 @@ def _grid(H: int) -> tuple[np.ndarray, np.ndarray]:
     return T, dT
 
 
-def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(roots, grazing) of c(tau) = level for each of ``levels``: all levels in one pass of
-    the certified classification (module docstring) and one vectorised Newton. ``c`` is one
-    series (2H+1,) for every level or one row per level (L, 2H+1), so that every crossing of
-    an orbit takes one pass (a pass per coupling cost about twice as much on the 10-inertia
-    chain's three clearances, measured)."""
+@lru_cache(maxsize=64)
+def _cells(H: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(start of every grid cell, its level) for ``count`` levels: the first pass's cells,
+    the same for every orbit with that many reachable levels."""
+    n = _GRID_PER_HARMONIC * (2 * H + 1)
+    a = np.tile(np.arange(n) * (2.0 * np.pi / n), count)
+    which = np.repeat(np.arange(count), n)
+    a.setflags(write=False)
+    which.setflags(write=False)
+    return a, which
+
+
+def _crossings(c: np.ndarray, levels: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(roots, their level's index, grazing, its level's index) of c(tau) = level for each of
+    ``levels``, unsorted: all levels in one pass of the certified classification (module
+    docstring) and one vectorised Newton. ``c`` is one series (2H+1,) for every level or one
+    row per level (L, 2H+1), so that every crossing of an orbit takes one pass (a pass per
+    coupling cost about twice as much on the 10-inertia chain's three clearances, measured)."""
     H = (c.shape[-1] - 1) // 2
     L = levels.size
-    out = [(np.empty(0), np.empty(0)) for _ in range(L)]
+    none = np.empty(0), np.empty(0, int), np.empty(0), np.empty(0, int)
     if H == 0 or L == 0:
-        return out
-    rows = np.broadcast_to(c, (L, c.shape[-1]))  # the series of each level
+        return none
+    rows = c if c.ndim == 2 else np.broadcast_to(c, (L, c.shape[-1]))  # the series per level
     amp = fourier.amplitudes(rows)
     reach = np.abs(rows[:, 0] - levels)
     total = amp.sum(axis=1)
@@ -202,8 +219,9 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
     # (an orbit inside its clearances: most of a chain's curve away from resonances)
     near = np.flatnonzero(reach <= total + rounding)
     if not near.size:
-        return out
-    rows, levels, amp, rounding = rows[near], levels[near], amp[near], rounding[near]
+        return none
+    if near.size < L:
+        rows, levels, amp, rounding = rows[near], levels[near], amp[near], rounding[near]
     k = np.arange(1, H + 1, dtype=float)
     m2 = amp @ k**2  # >= max |g''|, per level
     m3 = amp @ k**3  # >= max |g'''|
@@ -212,8 +230,7 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
     h = 2.0 * np.pi / n
     g = rows @ T - levels[:, None]
     dg = rows @ dT
-    which = np.repeat(np.arange(near.size), n)  # the level of every cell
-    a = np.tile(np.arange(n) * h, near.size)
+    a, which = _cells(H, near.size)
     # cell i is [tau_i, tau_(i+1)], the last one wrapping round to 2 pi
     ga, gb = g[:, :-1].ravel(), g[:, 1:].ravel()
     da, db = dg[:, :-1].ravel(), dg[:, 1:].ravel()
@@ -248,14 +265,20 @@ def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np
         a, which = np.concatenate([a, mid]), np.concatenate([which, which])
         ga, gb = np.concatenate([ga, gm]), np.concatenate([gm, gb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-    lo, hi, glo, ghi, owner = (np.concatenate(v) for v in zip(*found))
+    lo, hi, glo, ghi, owner = found[0] if len(found) == 1 else \
+        (np.concatenate(v) for v in zip(*found))
     roots = np.mod(fourier.bracketed_roots(rows[owner], levels[owner], lo, hi, glo, ghi),
                    2.0 * np.pi) if lo.size else lo
-    gz, gz_owner = (np.concatenate(v) for v in zip(*grazing)) if grazing else \
-        (np.empty(0), np.empty(0, int))
-    for j, i in enumerate(near):
-        out[i] = (np.sort(roots[owner == j]), np.sort(gz[gz_owner == j]))
-    return out
+    gz, gz_owner = (np.concatenate(v) for v in zip(*grazing)) if grazing else none[2:]
+    return roots, near[owner], gz, near[gz_owner]
+
+
+def _level_roots(c: np.ndarray, levels: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(roots, grazing) of c(tau) = level for each of ``levels``, each sorted
+    (:func:`_crossings`)."""
+    roots, owner, gz, gz_owner = _crossings(c, levels)
+    return [(np.sort(roots[owner == i]), np.sort(gz[gz_owner == i]))
+            for i in range(levels.size)]
 
 
 def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -312,8 +335,18 @@ class _Stages:
                         for lev, level in ((1, cp.b_plus), (-1, -cp.b_minus))
                         if math.isfinite(level)]
         self.levels = np.array([level for _, _, level in self.crossed])
+        self.crossed_coupling = np.array([e for e, _, _ in self.crossed], dtype=int)
+        self.crossed_side = np.array([lev for _, lev, _ in self.crossed], dtype=int)
         self.smooth = [e for e, cp in enumerate(eq.couplings) if not cp.clearance.exact]
         self._eigen: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
+        # decompositions by stage code, for up to _CODED_COUPLINGS couplings (2^couplings codes;
+        # -1 not met yet, -2 none)
+        coded = len(eq.couplings) <= _CODED_COUPLINGS
+        self._slot = np.full(1 << len(eq.couplings), -1) if coded else None
+        self._count = 0
+        self._lam = np.empty((4, 2 * n), complex)
+        self._V, self._Vinv = np.empty((4, 2 * n, 2 * n), complex), np.empty((4, 2 * n, 2 * n),
+                                                                           complex)
 
     def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
@@ -360,13 +393,20 @@ class _Stages:
             code = (slopes != 1.0) @ (1 << np.arange(slopes.shape[1], dtype=np.int64))
         else:
             code = np.unique(slopes, axis=0, return_inverse=True)[1].ravel()
+        if self._slot is not None:
+            # the stages met so far, by code: their decompositions gathered by one index
+            # (no np.unique or stacking per orbit: a third of this on the 10-inertia chain)
+            slot = self._slot[code]
+            if (slot == -1).any():
+                for c in np.unique(code[slot == -1]):
+                    self._keep(int(c), self._decomposition(slopes[int(np.argmax(code == c))]))
+                slot = self._slot[code]
+            if (slot >= 0).all():
+                return self._batched(self._lam[slot], self._V[slot], self._Vinv[slot], dt)
         _, first, which = np.unique(code, return_index=True, return_inverse=True)
         decs = [self._decomposition(slopes[i]) for i in first]
         if all(d is not None for d in decs):
-            # every interval at once: its stage's V diag(exp(lambda dt)) V^-1 in one batched
-            # product (a product per stage cost four times as much on the 10-inertia chain)
-            lam, V, Vinv = (np.stack([d[j] for d in decs])[which] for j in range(3))
-            return ((V * np.exp(dt[:, None] * lam)[:, None, :]) @ Vinv).real
+            return self._batched(*(np.stack([d[j] for d in decs])[which] for j in range(3)), dt)
         n2 = 2 * self.n
         E = np.empty((dt.size, n2, n2))
         for j, dec in enumerate(decs):
@@ -374,10 +414,29 @@ class _Stages:
             if dec is None:
                 E[rows] = expm(self.at(slopes[first[j]][None]) * dt[rows, None, None])
                 continue
-            lam, V, Vinv = dec
-            E[rows] = ((V[None] * np.exp(np.multiply.outer(dt[rows], lam))[:, None, :])
-                       @ Vinv).real
+            E[rows] = self._batched(*(np.broadcast_to(m, (rows.size,) + m.shape) for m in dec),
+                                    dt[rows])
         return E
+
+    @staticmethod
+    def _batched(lam: np.ndarray, V: np.ndarray, Vinv: np.ndarray, dt: np.ndarray
+                 ) -> np.ndarray:
+        """V diag(exp(lambda dt)) V^-1 of every interval at once, one batched product (a
+        product per stage cost four times as much on the 10-inertia chain)."""
+        return ((V * np.exp(dt[:, None] * lam)[:, None, :]) @ Vinv).real
+
+    def _keep(self, code: int, dec: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+        """File a stage's decomposition under its code (-2: none, the stage takes expm)."""
+        if dec is None:
+            self._slot[code] = -2
+            return
+        i = self._count
+        if i == self._lam.shape[0]:  # grow the tables
+            self._lam, self._V, self._Vinv = (np.concatenate([t, np.empty_like(t)])
+                                              for t in (self._lam, self._V, self._Vinv))
+        self._lam[i], self._V[i], self._Vinv[i] = dec
+        self._slot[code] = i
+        self._count += 1
 
 
 @lru_cache(maxsize=16)
@@ -436,18 +495,15 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     dt_dtau = q / omega
 
     # crossings of the exact couplings, in tau, merged over couplings and levels
-    times, owner, side, grazes = [], [], [], []
     if st.crossed:
-        found = _level_roots(u[[e for e, _, _ in st.crossed]], st.levels)
-        for (e, lev, _), (r, gz) in zip(st.crossed, found):
-            times.append(r)
-            owner.append(np.full(r.size, e))
-            side.append(np.full(r.size, lev))
-            grazes.append(gz)
-    cat = lambda v, dtype=float: np.concatenate(v).astype(dtype) if v else np.empty(0, dtype)
-    tau_x, owner_x, side_x = cat(times), cat(owner, int), cat(side, int)
-    order = np.argsort(tau_x, kind="stable")
-    tau_x, owner_x, side_x = tau_x[order], owner_x[order], side_x[order]
+        tau_x, level, graze, _ = _crossings(u[st.crossed_coupling], st.levels)
+        order = np.lexsort((level, tau_x))  # by time, coincident ones by level
+        tau_x, level = tau_x[order], level[order]
+        owner_x, side_x = st.crossed_coupling[level], st.crossed_side[level]
+        graze = np.sort(graze)
+    else:
+        tau_x = graze = np.empty(0)
+        owner_x = side_x = np.empty(0, int)
     # tau_x is sorted within [0, 2 pi): coincident crossings give empty intervals, dropped
     edges = np.concatenate([[0.0], tau_x, [2.0 * np.pi]])
     width = np.diff(edges)
@@ -479,15 +535,18 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         E = expm(Om)
         method = "magnus4"
     Phi = _ordered_product(E)
-    mu = np.linalg.eigvals(Phi)
+    wr, wi, *_, info = _GEEV(Phi, compute_vl=0, compute_vr=0)
+    if info != 0 or not np.isfinite(wr).all():
+        mu = np.linalg.eigvals(Phi)  # which raises what went wrong
+    else:  # real where all are, as numpy.linalg.eigvals returns them
+        mu = wr if not wi.any() else wr + 1j * wi
     size = np.abs(mu)
     mu = mu[np.argsort(-size, kind="stable")]
     # Liouville's product of the multipliers themselves (what a selection would be judged by)
     with np.errstate(divide="ignore"):
         liouville = float(abs(np.sum(np.log(size)) + st.damping_trace * period))
-    graze = np.sort(cat(grazes)) * dt_dtau
-    return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze, period, liouville,
-                           method, int(E.shape[0]))
+    return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze * dt_dtau, period,
+                           liouville, method, int(E.shape[0]))
 
 
 def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:
