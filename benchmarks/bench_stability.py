@@ -61,6 +61,8 @@ def counted(name, f):
 for name, attr in (("hill", "floquet"), ("orbit", "orbit_monodromy"), ("tracked", "track")):
     if hasattr(frf, attr):  # the baseline has Hill only
         setattr(frf, attr, counted(name, getattr(frf, attr)))
+if hasattr(frf, "OrbitMonodromy"):  # a curve's orbits, by the per-model form
+    frf.OrbitMonodromy.__call__ = counted("orbit", frf.OrbitMonodromy.__call__)
 fields = frf.FRFOptions.__dataclass_fields__  # the baseline has fewer options
 options = frf.FRFOptions(**{k: v for k, v in opts.items() if k in fields})
 model = ten_dof_chain(0.1) if case == "chain" else cases.get_case(case)

@@ -53,7 +53,8 @@ from formulation import fourier
 from formulation.equations import Model, numeric_equations
 from formulation.errors import (ConvergenceError, InputError, check_int, check_positive,
                                is_real)
-from formulation.monodromy import MonodromyResult, one_blas_thread, orbit_monodromy
+from formulation.monodromy import (MonodromyResult, OrbitMonodromy, one_blas_thread,
+                                   orbit_monodromy)
 from formulation.residual import HBSettings, buffered
 from formulation.resources import check_memory
 
@@ -184,6 +185,7 @@ class _Tracer:
         eq = numeric_equations(model)
         self.damping_trace = float(np.trace(np.linalg.solve(eq.M, eq.C)))
         self.ndof = model.ndof
+        self._orbit: OrbitMonodromy | None = None  # built on first use
         self.lens = problem.lens
         self.omega = problem.omega
         p, s, nvar = self.p, self.s, hb.nvar
@@ -253,9 +255,14 @@ class _Tracer:
     def orbit_floquet(self, y: np.ndarray) -> OrbitFloquet:
         """Multipliers of the monodromy of the HBM orbit at y (formulation.monodromy)."""
         w, _, mu = self.at(y)
-        model = self.model if mu is None else self.lens.model_at(self.model, mu)
         coeffs = y[:-1].reshape(self.ndof, self.settings.size)
-        m = orbit_monodromy(model, w, coeffs, self.settings.subharmonic)
+        if mu is None:
+            if self._orbit is None:
+                self._orbit = OrbitMonodromy(self.model)
+            m = self._orbit(w, coeffs, self.settings.subharmonic)
+        else:  # a parameter curve: the model changes along it
+            m = orbit_monodromy(self.lens.model_at(self.model, mu), w, coeffs,
+                                self.settings.subharmonic)
         self.orbit_evaluations += 1
         return OrbitFloquet.of(m)
 

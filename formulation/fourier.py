@@ -112,6 +112,7 @@ def project(values: np.ndarray, harmonics: int) -> np.ndarray:
 
 
 _ROOT_ITERATIONS = 60
+_PLAIN_ITERATIONS = 4
 
 
 def series_at(c: np.ndarray, tau: np.ndarray, derivative: bool = False
@@ -136,7 +137,7 @@ def _rows_at(c0: np.ndarray, z: np.ndarray, k: np.ndarray, tau: np.ndarray,
     c_k cos + s_k sin, and its derivative Re(i k z e^(i k tau)) = -k Im(z e^(i k tau)), so one
     complex exponential table and two reductions (half the calls of separate cos and sin
     tables: these run at every Newton step of every crossing of an orbit monodromy)."""
-    terms = z * np.exp(1j * np.multiply.outer(tau, k))
+    terms = z * np.exp(np.multiply.outer(tau, 1j * k))
     value = c0 + terms.real.sum(axis=1)
     return (value, -(terms.imag @ k)) if derivative else value
 
@@ -146,9 +147,10 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
     """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each, glo the
     value of c - level at lo, ghi optionally the value at hi, which starts Newton from the
     chord's zero instead of the midpoint; one level per bracket): Newton on the series itself,
-    falling back to bisection whenever a step leaves the bracket, so it converges to machine
-    precision from any bracket, all brackets at once. c (2H+1,) for all brackets, or
-    (m, 2H+1) one row per bracket."""
+    all brackets at once. Where plain Newton does not converge within the bracket in
+    ``_PLAIN_ITERATIONS`` steps, the bracket is redone from its start with bisection whenever a
+    step would leave it (narrowed at every step), which converges to machine precision from any
+    bracket. c (2H+1,) for all brackets, or (m, 2H+1) one row per bracket."""
     neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
     lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
     x = 0.5 * (lo + hi)
@@ -168,7 +170,26 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
             ga, gb = np.where(neg, glo, ghi), np.where(neg, ghi, glo)
             chord = lo - ga * (hi - lo) / (gb - ga)
             x = np.where(np.isfinite(chord) & ((chord - lo) * (chord - hi) <= 0.0), chord, x)
-        xa = x
+        # plain Newton first: a certified monotone cell of the monodromy's grid holds one root,
+        # which Newton from the chord's zero reaches in two or three steps; the safeguarded
+        # iteration below takes only the brackets where it did not (from their start), so that
+        # the common case costs a third of the array operations (they run at every crossing of
+        # every orbit monodromy along a curve)
+        xs = x
+        for _ in range(_PLAIN_ITERATIONS):
+            g, d = _rows_at(c0, z, k, xs)
+            step = g / d
+            xs = xs - step
+            done = (np.abs(step) <= tol) | (0.5 * curv * step * step <= tol * np.abs(d))
+            if done.all():
+                break
+        ok = done & ((xs - lo) * (xs - hi) <= 0.0)  # (False where not finite)
+        if ok.all():
+            return xs
+        x[ok] = xs[ok]
+        keep = ~ok
+        idx, lo, hi, c0, z, curv = (v[keep] for v in (idx, lo, hi, c0, z, curv))
+        xa = x[idx]
         for _ in range(_ROOT_ITERATIONS):
             g, d = _rows_at(c0, z, k, xa)
             step = g / d

@@ -487,6 +487,22 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
         return _monodromy(_stages(model), omega, a, q, steps)
 
 
+class OrbitMonodromy:
+    """:func:`orbit_monodromy` of one model's orbits, many of them: the model's stages found
+    once, and the orbit's coefficients taken as they come from the caller that solved for
+    them, (ndof, 2H+1) and finite (a curve's corrector). Along the 10-inertia chain's curve
+    the per-orbit checks and the model's cache lookup (it hashes the model) cost 60 us of an
+    orbit's 0.9 ms (measured)."""
+
+    def __init__(self, model: Model) -> None:
+        self._stages = _stages(model)
+
+    def __call__(self, omega: float, coefficients: np.ndarray, subharmonic: int = 1
+                 ) -> MonodromyResult:
+        with nullcontext() if _HELD[0] else _one_blas_thread():
+            return _monodromy(self._stages, float(omega), coefficients, int(subharmonic), None)
+
+
 def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
                steps: int | None) -> MonodromyResult:
     u = st.selectors @ a  # the couplings' series
@@ -555,5 +571,5 @@ def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:
                            steps)
 
 
-__all__ = ["MonodromyResult", "one_blas_thread", "orbit_monodromy", "series_roots",
-           "solution_monodromy"]
+__all__ = ["MonodromyResult", "OrbitMonodromy", "one_blas_thread", "orbit_monodromy",
+           "series_roots", "solution_monodromy"]

@@ -33,7 +33,8 @@ from formulation.errors import InputError
 from formulation.excitation import Excitation
 from formulation.model_io import load_model
 from formulation.models import SdofModel
-from formulation.monodromy import orbit_monodromy, series_roots, solution_monodromy
+from formulation.monodromy import (OrbitMonodromy, orbit_monodromy, series_roots,
+                                   solution_monodromy)
 from formulation.residual import HBSettings
 from simulation.shooting import shoot
 
@@ -309,6 +310,11 @@ def test_liouville_product_is_exact(name, Omega, q):
     assert r.crossings.size > 0  # a nonlinear orbit: several intervals multiplied
     assert r.liouville_error < 1e-10
     assert abs(np.log(np.abs(np.prod(r.multipliers))) + damping_trace(model) * T) < 1e-10
+    # the per-model form a curve uses gives the same result bit for bit
+    again = OrbitMonodromy(model)(w, sol.coefficients, q)
+    assert np.array_equal(again.multipliers, r.multipliers) and again.period == r.period
+    assert np.array_equal(again.crossings, r.crossings) and \
+        np.array_equal(again.crossing_coupling, r.crossing_coupling)
 
 
 # -- against shooting -----------------------------------------------------------------------------
