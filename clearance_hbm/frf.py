@@ -23,13 +23,15 @@ At a period doubling of a period-q branch the period-2q branch is started from t
 the period-q solution re-written in harmonics of w/(2q) (harmonic k becomes 2k, with 2H
 harmonics and 2N samples so that it stays an exact solution), plus a step along the critical
 eigenvector, the Hill eigenvector of the multiplier -1, whose motion e^(i nu t / 2) p(t) is
-periodic with the doubled period and holds only the odd harmonics of w/(2q). That direction is
-orthogonal to the period-q branch, so the corrector on the hyperplane a step away along it can
-only land on the new branch. The new branch is followed until it leaves the frequency range or
-returns to the period-q branch (its sub-harmonic content falls back towards zero), which is
-where it meets the period-q branch at its other period doubling: that one is then not switched
-again. Going the other way from the bifurcation (minus the eigenvector) gives the same orbits
-shifted by q excitation periods, so it is not followed twice.
+periodic with the doubled period and holds only the odd harmonics of w/(2q) (where Hill's set
+there misses Liouville's product, its eigenvector is not to be trusted either, and the direction
+is the null vector of the odd-harmonic block of the doubled system's Jacobian instead). That
+direction is orthogonal to the period-q branch, so the corrector on the hyperplane a step away
+along it can only land on the new branch. The new branch is followed until it leaves the
+frequency range or returns to the period-q branch (its sub-harmonic content falls back towards
+zero), which is where it meets the period-q branch at its other period doubling: that one is
+then not switched again. Going the other way from the bifurcation (minus the eigenvector) gives
+the same orbits shifted by q excitation periods, so it is not followed twice.
 """
 
 from __future__ import annotations
@@ -98,7 +100,8 @@ class FRFOptions:
         :mod:`formulation.monodromy`), or ``both`` (the orbit monodromy decides; Hill is computed
         too and every point where the two verdicts differ away from |mu| = 1 is counted in the
         branch message). branch_switching : start the period-doubled branch at every period
-        doubling (its direction always from Hill's eigenvector there).
+        doubling (its direction from Hill's eigenvector there, or from the doubled system's
+        odd null vector where Hill's set misses Liouville's product).
     max_period : largest response period (in excitation periods) reached by switching.
     max_branches : stop starting branches after this many.
     switch_step : first step along the critical eigenvector (scaled arc length).
@@ -908,9 +911,16 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
     child_settings = replace(st, harmonics=2 * st.harmonics, samples=2 * st.samples,
                              subharmonic=2 * st.subharmonic)
     fl = tr.hill_floquet(np.append(sp.coefficients.ravel(), sp.value))
-    direction = doubling_direction(fl, tr.ndof, st.harmonics, st.samples)
     child = tracer(child_settings)
     base = np.append(embed(sp.coefficients).ravel(), sp.value)
+    # Hill's eigenvector only from a set that holds Liouville's product; else the doubled
+    # system's own critical direction (on the 10-inertia chain at H 12 Hill's vector at the
+    # doubling gave a first step at cos 0.22 to the one the corrector landed on, this one 1.0)
+    if _consistent(fl):
+        direction = doubling_direction(fl, tr.ndof, st.harmonics, st.samples)
+    else:
+        direction = odd_null_direction(child.problem.evaluate(base)[1], child.ndof,
+                                       child_settings.harmonics)
     start = None
     for step in (options.switch_step, options.switch_step / 4, options.switch_step / 16):
         # shorter first steps where the doubled branch bends sharply (a doubling next to a
@@ -923,6 +933,22 @@ def _switch(parent: Branch, sp: SpecialPoint, tr: _Tracer, tracer, options: FRFO
     branch = Branch(-1, parent.model, child_settings, parent=parent.index,
                     origin=parent.special.index(sp), vary=parent.vary)
     return branch, start[0], start[1], not _consistent(fl)
+
+
+def odd_null_direction(jacobian: np.ndarray, ndof: int, harmonics: int) -> np.ndarray:
+    """The critical motion at a period doubling from the doubled system itself: at the
+    embedded period-q point the odd-harmonic block of the period-2q system's Jacobian
+    (``jacobian``, its dR/da, H = ``harmonics`` of nu/2) is singular at the bifurcation
+    (:func:`_why_no_doubled_branch`), and the block's smallest singular vector is the
+    period-2q branch's direction there, whatever Hill's selection. Coefficients (ndof, 2H+1),
+    odd harmonics only, unit max-norm with the largest coefficient +1
+    (:func:`doubling_direction`'s convention)."""
+    idx = odd_indices(ndof, harmonics)
+    v = np.linalg.svd(jacobian[np.ix_(idx, idx)])[2][-1]
+    out = np.zeros(ndof * (2 * harmonics + 1))
+    out[idx] = v
+    out = out.reshape(ndof, 2 * harmonics + 1)
+    return out / out.flat[int(np.argmax(np.abs(out)))]
 
 
 def _why_no_doubled_branch(child: _Tracer, parent: Branch, sp: SpecialPoint) -> str:

@@ -457,6 +457,26 @@ def test_period_doubling_direction_matches_frf_switching_direction(fig12_doublin
     assert cos > 0.999, cos
 
 
+def test_odd_null_direction_is_the_doubling_systems_critical_direction(fig12_doublings):
+    """frf's direction where Hill's set cannot be trusted: the smallest singular vector of the
+    odd block of the doubled residual's Jacobian at the embedded doubling, against the
+    bordered doubling system's own null vector at its solved point."""
+    from clearance_hbm.frf import odd_null_direction
+    model, pds = fig12_doublings
+    system = PeriodDoublingSystem(model, SETTINGS, parameter="alpha")
+    y = system.solve(system.start(pds[0].coefficients.ravel(), pds[0].omega)).y
+    mine = system.critical_direction(y).ravel()
+    doubled = HBSettings(24, 512, 2)
+    hb = build_residual(model, doubled)
+    a = embed(y[:-2].reshape(1, -1)).ravel()
+    p = hb.parameter_vector(model)
+    p[hb.parameter_names.index("alpha")] = y[-1]  # the doubling system's solved alpha
+    J = hb.RJ(a, y[-2], p)[1].full()
+    theirs = odd_null_direction(J, 1, 24).ravel()
+    cos = abs(mine @ theirs) / (np.linalg.norm(mine) * np.linalg.norm(theirs))
+    assert cos > 0.9999, cos
+
+
 def test_doubling_direction_does_not_depend_on_which_conjugate_hill_selected(fig12_doublings):
     """The selection takes the doubling's exponent at +nu/2 or its conjugate at -nu/2 (equally
     centred, ordered by LAPACK's last digits); either gives the doubled Jacobian's odd null

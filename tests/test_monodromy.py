@@ -461,6 +461,36 @@ def test_the_default_curve_finds_the_chains_period_doubling_that_shooting_confir
     assert len(pd) == 1 and 0.745 < pd[0] < 0.747, pd
 
 
+def test_the_chains_period_two_branch_starts_along_the_doubled_systems_direction(monkeypatch):
+    """At that doubling Hill's set misses Liouville's product, and its eigenvector is no
+    direction to switch along: on the curve from Omega 0.72 the first step from it met the
+    corrector's landing point at cos 0.38 (0.22 on the default curve from 0.2, measured).
+    The doubled system's odd null vector (frf.odd_null_direction) is the branch's own
+    direction: the corrector lands within 1 % of it, on a period-2 orbit."""
+    import clearance_hbm.frf as frf
+    steps = []
+    original = frf.branch_from
+
+    def spy(algorithm, y, direction, step):
+        out = original(algorithm, y, direction, step)
+        if out is not None:
+            dz = (out[0] - np.asarray(y, float)) / algorithm.scale
+            odd = np.abs(out[1]) > 0  # the direction holds the odd harmonics only
+            steps.append((step / np.linalg.norm(dz[odd]), out[0]))
+        return out
+
+    monkeypatch.setattr(frf, "branch_from", spy)
+    model = ten_dof_chain(0.1)
+    w_r = model.reference_frequency()
+    r = frequency_response(model, 0.72 * w_r, 0.75 * w_r, HBSettings(12, 256))
+    assert [b.q for b in r.branches] == [1, 2] and len(steps) == 1
+    cos, y1 = steps[0]
+    assert cos > 0.99, cos
+    child = HBSettings(24, 512, 2)
+    sub = y1[:-1].reshape(model.ndof, child.size)[:, 1:].reshape(model.ndof, -1, 2)[:, 0::2]
+    assert np.abs(sub).max() > 1e-4  # odd harmonics of w/2 present: a period-2 orbit
+
+
 def test_one_sided_contact_agrees_with_shooting():
     """A stop (b_minus = inf): only the transition at +b_plus exists and is crossed. Skipped on
     a tree whose clearance law has no one-sided contact."""
