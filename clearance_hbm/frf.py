@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -466,12 +467,16 @@ def _pd_test(f: FloquetResult) -> float:
 
 
 def _ns_test(f: FloquetResult) -> float:
-    mu = f.multipliers
-    out = 1.0 + 0j
-    for i in range(mu.size):
-        for j in range(i + 1, mu.size):
-            out *= mu[i] * mu[j] - 1.0
-    return float(out.real)
+    mu = np.asarray(f.multipliers, dtype=complex)
+    i, j = _pairs(mu.size)  # i < j, row by row (the product's order as a double loop's)
+    return float(np.multiply.reduce(mu[i] * mu[j] - 1.0).real)
+
+
+@lru_cache(maxsize=16)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (i, j) of every pair i < j of n multipliers: the 10-inertia chain's 190 pairs
+    as Python loops cost 0.1 s a curve."""
+    return np.triu_indices(n, 1)
 
 
 def _xscale(model: Model, coefficients: np.ndarray) -> np.ndarray:

@@ -113,6 +113,7 @@ def project(values: np.ndarray, harmonics: int) -> np.ndarray:
 
 _ROOT_ITERATIONS = 60
 _PLAIN_ITERATIONS = 4
+_ROOT_TOL = 4.0 * np.finfo(float).eps * (2.0 * np.pi)  # in tau
 
 
 def series_at(c: np.ndarray, tau: np.ndarray, derivative: bool = False
@@ -138,7 +139,7 @@ def _rows_at(c0: np.ndarray, z: np.ndarray, k: np.ndarray, tau: np.ndarray,
     complex exponential table and two reductions (half the calls of separate cos and sin
     tables: these run at every Newton step of every crossing of an orbit monodromy)."""
     terms = z * np.exp(np.multiply.outer(tau, 1j * k))
-    value = c0 + terms.real.sum(axis=1)
+    value = c0 + np.add.reduce(terms.real, axis=1)
     return (value, -(terms.imag @ k)) if derivative else value
 
 
@@ -154,14 +155,14 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
     neg = glo <= 0.0  # orient so that g(lo) <= 0 < g(hi)
     lo, hi = np.where(neg, lo, hi), np.where(neg, hi, lo)
     x = 0.5 * (lo + hi)
-    rows = np.broadcast_to(c, (x.size, c.shape[-1]))
+    rows = c if c.ndim == 2 else np.broadcast_to(c, (x.size, c.shape[-1]))
     k = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float)
     c0 = rows[:, 0] - level  # the level folded into the constant term
     z = rows[:, 1::2] - 1j * rows[:, 2::2]
     # sum k^2 |X_k| >= max |g''|: Newton's next correction is at most curv step^2 / (2 |g'|),
     # so a step that makes it smaller than tol is the last one needed (one evaluation fewer)
     curv = np.abs(z) @ (k * k)
-    tol = 4.0 * np.finfo(float).eps * (2.0 * np.pi)
+    tol = _ROOT_TOL
     idx = np.arange(x.size)  # the brackets still iterating, and their data
     with np.errstate(divide="ignore", invalid="ignore"):
         if ghi is not None:

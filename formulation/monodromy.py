@@ -94,6 +94,7 @@ _MAGNUS_PER_TRANSITION = 12  # Magnus steps across the tanh slope's transition (
 _EIGEN_CONDITION = 1e4  # largest cond(V) of a stage's eigenvectors used for its exponentials
 _EIGEN_STAGES = 256  # stages whose eigendecompositions are kept, per model (about 13 kB each
 # at 10 DOF); further stages take scipy's expm
+_ZERO, _TWO_PI = np.zeros(1), np.full(1, 2.0 * np.pi)  # a period's ends, for the edges
 _CODED_COUPLINGS = 10  # stages looked up by code up to this many couplings
 # LAPACK's eigenvalues without numpy.linalg.eigvals' checks and conversions (about 15 us
 # of its 85 on the 10-inertia chain's 20 x 20 monodromy)
@@ -210,14 +211,14 @@ def _crossings(c: np.ndarray, levels: np.ndarray
     if H == 0 or L == 0:
         return none
     rows = c if c.ndim == 2 else np.broadcast_to(c, (L, c.shape[-1]))  # the series per level
-    amp = fourier.amplitudes(rows)
+    amp = np.hypot(rows[:, 1::2], rows[:, 2::2])  # |X_k|
     reach = np.abs(rows[:, 0] - levels)
-    total = amp.sum(axis=1)
+    total = np.add.reduce(amp, axis=1)
     # what one evaluation of the series can resolve, per level
     rounding = 16.0 * _EPS * (reach + total)
     # |g - c0| <= sum |X_k|: a level farther than that (and the rounding) is never reached
     # (an orbit inside its clearances: most of a chain's curve away from resonances)
-    near = np.flatnonzero(reach <= total + rounding)
+    near = (reach <= total + rounding).nonzero()[0]
     if not near.size:
         return none
     if near.size < L:
@@ -296,11 +297,18 @@ def series_roots(coefficients: np.ndarray, level: float = 0.0) -> tuple[np.ndarr
 
 
 # -- the monodromy matrix -------------------------------------------------------------------------
+@lru_cache(maxsize=16)
+def _identity(n: int) -> np.ndarray:
+    out = np.eye(n)[None]
+    out.setflags(write=False)
+    return out
+
+
 def _ordered_product(E: np.ndarray) -> np.ndarray:
     """E[-1] @ ... @ E[1] @ E[0] by pairwise products (log2 of the count numpy calls)."""
     while E.shape[0] > 1:
         if E.shape[0] % 2:
-            E = np.concatenate([E, np.eye(E.shape[1])[None]])
+            E = np.concatenate([E, _identity(E.shape[1])])
         E = E[1::2] @ E[0::2]
     return E[0]
 
@@ -336,8 +344,14 @@ class _Stages:
                         if math.isfinite(level)]
         self.levels = np.array([level for _, _, level in self.crossed])
         self.crossed_coupling = np.array([e for e, _, _ in self.crossed], dtype=int)
+        self._bits = 1 << np.arange(min(len(eq.couplings), 62), dtype=np.int64)
         self.crossed_side = np.array([lev for _, lev, _ in self.crossed], dtype=int)
         self.smooth = [e for e, cp in enumerate(eq.couplings) if not cp.clearance.exact]
+        # the exact law's transitions and first-stage slope, per coupling (Clearance.slope)
+        self._upper, self._lower, self._alpha = (
+            np.array([f(cp) for cp in eq.couplings], dtype=float).reshape(-1, 1)
+            for f in (lambda cp: cp.clearance.b_plus, lambda cp: -cp.clearance.b_minus,
+                      lambda cp: cp.clearance.alpha))
         self._eigen: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
         # decompositions by stage code, for up to _CODED_COUPLINGS couplings (2^couplings codes;
         # -1 not met yet, -2 none)
@@ -351,7 +365,10 @@ class _Stages:
     def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
         couplings' series are u (couplings, 2H+1)."""
-        values = fourier.evaluate(u, tau)
+        values = u @ fourier.basis((u.shape[1] - 1) // 2, tau).T
+        if not self.smooth:  # every law exact: alpha inside its transitions, 1 outside
+            return np.where((values > self._upper) | (values < self._lower), 1.0,
+                            self._alpha).T
         return np.array([cp.clearance.slope(v) for cp, v in zip(self.couplings, values)]
                         ).reshape(len(self.couplings), tau.size).T
 
@@ -390,7 +407,7 @@ class _Stages:
         # coupling (slope not 1) tells the rows apart (np.unique over rows cost more than the
         # rest of this)
         if slopes.shape[1] < 63:
-            code = (slopes != 1.0) @ (1 << np.arange(slopes.shape[1], dtype=np.int64))
+            code = (slopes != 1.0) @ self._bits
         else:
             code = np.unique(slopes, axis=0, return_inverse=True)[1].ravel()
         if self._slot is not None:
@@ -516,13 +533,13 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         order = np.lexsort((level, tau_x))  # by time, coincident ones by level
         tau_x, level = tau_x[order], level[order]
         owner_x, side_x = st.crossed_coupling[level], st.crossed_side[level]
-        graze = np.sort(graze)
+        graze.sort()
     else:
         tau_x = graze = np.empty(0)
         owner_x = side_x = np.empty(0, int)
     # tau_x is sorted within [0, 2 pi): coincident crossings give empty intervals, dropped
-    edges = np.concatenate([[0.0], tau_x, [2.0 * np.pi]])
-    width = np.diff(edges)
+    edges = np.concatenate([_ZERO, tau_x, _TWO_PI])
+    width = edges[1:] - edges[:-1]
     keep = width > 0.0
     left, width = edges[:-1][keep], width[keep]
 
@@ -557,10 +574,10 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     else:  # real where all are, as numpy.linalg.eigvals returns them
         mu = wr if not wi.any() else wr + 1j * wi
     size = np.abs(mu)
-    mu = mu[np.argsort(-size, kind="stable")]
+    mu = mu[(-size).argsort(kind="stable")]
     # Liouville's product of the multipliers themselves (what a selection would be judged by)
     with np.errstate(divide="ignore"):
-        liouville = float(abs(np.sum(np.log(size)) + st.damping_trace * period))
+        liouville = float(abs(np.add.reduce(np.log(size)) + st.damping_trace * period))
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze * dt_dtau, period,
                            liouville, method, int(E.shape[0]))
 
