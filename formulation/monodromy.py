@@ -73,6 +73,7 @@ tr Omega = -h tr(M^-1 C), so Liouville's product is exact here as well.
 from __future__ import annotations
 
 import math
+import threading
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from functools import lru_cache
@@ -358,6 +359,7 @@ class _Stages:
         coded = len(eq.couplings) <= _CODED_COUPLINGS
         self._slot = np.full(1 << len(eq.couplings), -1) if coded else None
         self._count = 0
+        self._lock = threading.Lock()
         self._lam = np.empty((4, 2 * n), complex)
         self._V, self._Vinv = np.empty((4, 2 * n, 2 * n), complex), np.empty((4, 2 * n, 2 * n),
                                                                            complex)
@@ -415,8 +417,10 @@ class _Stages:
             # (no np.unique or stacking per orbit: a third of this on the 10-inertia chain)
             slot = self._slot[code]
             if (slot == -1).any():
-                for c in np.unique(code[slot == -1]):
-                    self._keep(int(c), self._decomposition(slopes[int(np.argmax(code == c))]))
+                with self._lock:  # a table filed in steps: one writer (the reads need none)
+                    for c in np.unique(code[self._slot[code] == -1]):
+                        self._keep(int(c),
+                                   self._decomposition(slopes[int(np.argmax(code == c))]))
                 slot = self._slot[code]
             if (slot >= 0).all():
                 return self._batched(self._lam[slot], self._V[slot], self._Vinv[slot], dt)
