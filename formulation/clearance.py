@@ -44,6 +44,12 @@ def _is_inf(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and value == math.inf
 
 
+def exact_slope(d: np.ndarray, alpha: Any, b_plus: Any, b_minus: Any) -> np.ndarray:
+    """df_s/dd of the exact law (Eq. 1): alpha inside [-b_minus, b_plus], 1 outside; the
+    parameters broadcast against d (one row per clearance in the orbit monodromy)."""
+    return np.where((d > b_plus) | (d < -b_minus), 1.0, alpha)
+
+
 @dataclass(frozen=True)
 class Clearance:
     """Piecewise-linear clearance (Eq. 1), normalised: slope 1 in the second stage.
@@ -182,7 +188,7 @@ class Clearance:
         """df_s/dd (numpy), alpha in the first stage and 1 outside (exact law)."""
         d = np.asarray(d, dtype=float)
         if self.exact:
-            return np.where((d > self.b_plus) | (d < -self.b_minus), 1.0, self.alpha)
+            return exact_slope(d, self.alpha, self.b_plus, self.b_minus)
         s = self.sharpness
         def dabs(x: np.ndarray) -> np.ndarray:
             t = np.tanh(s * x)

@@ -143,6 +143,13 @@ def _rows_at(c0: np.ndarray, z: np.ndarray, k: np.ndarray, tau: np.ndarray,
     return (value, -(terms.imag @ k)) if derivative else value
 
 
+def _last_step(step: np.ndarray, d: np.ndarray, curv: np.ndarray) -> np.ndarray:
+    """Is a Newton step (with g' = d before it) the last one needed? Its size is below the
+    tolerance, or the next correction is: that is at most curv step^2 / (2 |g'|), curv >=
+    max |g''| (one evaluation fewer than taking it and measuring)."""
+    return (np.abs(step) <= _ROOT_TOL) | (0.5 * curv * step * step <= _ROOT_TOL * np.abs(d))
+
+
 def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                     glo: np.ndarray, ghi: np.ndarray | None = None) -> np.ndarray:
     """Roots of c(tau) = level in the brackets [lo, hi] (a sign change across each, glo the
@@ -159,10 +166,7 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
     k = np.arange(1, (c.shape[-1] - 1) // 2 + 1, dtype=float)
     c0 = rows[:, 0] - level  # the level folded into the constant term
     z = rows[:, 1::2] - 1j * rows[:, 2::2]
-    # sum k^2 |X_k| >= max |g''|: Newton's next correction is at most curv step^2 / (2 |g'|),
-    # so a step that makes it smaller than tol is the last one needed (one evaluation fewer)
-    curv = np.abs(z) @ (k * k)
-    tol = _ROOT_TOL
+    curv = np.abs(z) @ (k * k)  # sum k^2 |X_k| >= max |g''|
     idx = np.arange(x.size)  # the brackets still iterating, and their data
     with np.errstate(divide="ignore", invalid="ignore"):
         if ghi is not None:
@@ -181,7 +185,7 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
             g, d = _rows_at(c0, z, k, xs)
             step = g / d
             xs = xs - step
-            done = (np.abs(step) <= tol) | (0.5 * curv * step * step <= tol * np.abs(d))
+            done = _last_step(step, d, curv)
             if done.all():
                 break
         ok = done & ((xs - lo) * (xs - hi) <= 0.0)  # (False where not finite)
@@ -200,9 +204,8 @@ def bracketed_roots(c: np.ndarray, level: np.ndarray, lo: np.ndarray, hi: np.nda
             inside = np.isfinite(newton) & ((newton - lo) * (newton - hi) <= 0.0)
             pos = g > 0.0
             hi, lo = np.where(pos, xa, hi), np.where(pos, lo, xa)
-            converged = (g == 0.0) | (inside & ((np.abs(step) <= tol) |
-                                                (0.5 * curv * step * step <= tol * np.abs(d)))) \
-                | (np.abs(hi - lo) <= tol)
+            converged = (g == 0.0) | (inside & _last_step(step, d, curv)) | \
+                (np.abs(hi - lo) <= _ROOT_TOL)
             xa = np.where(g == 0.0, xa, np.where(inside, newton, 0.5 * (lo + hi)))
             if converged.all():
                 x[idx] = xa

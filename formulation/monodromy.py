@@ -84,6 +84,7 @@ from scipy.linalg import expm, get_lapack_funcs
 from threadpoolctl import ThreadpoolController
 
 from . import fourier
+from .clearance import exact_slope
 from .equations import Model, NumericEquations, numeric_equations
 from .errors import InputError, check_int, check_positive
 
@@ -348,11 +349,10 @@ class _Stages:
         self._bits = 1 << np.arange(min(len(eq.couplings), 62), dtype=np.int64)
         self.crossed_side = np.array([lev for _, lev, _ in self.crossed], dtype=int)
         self.smooth = [e for e, cp in enumerate(eq.couplings) if not cp.clearance.exact]
-        # the exact law's transitions and first-stage slope, per coupling (Clearance.slope)
-        self._upper, self._lower, self._alpha = (
-            np.array([f(cp) for cp in eq.couplings], dtype=float).reshape(-1, 1)
-            for f in (lambda cp: cp.clearance.b_plus, lambda cp: -cp.clearance.b_minus,
-                      lambda cp: cp.clearance.alpha))
+        # the exact law's parameters as columns, one row per coupling (clearance.exact_slope)
+        self._alpha, self._b_plus, self._b_minus = (
+            np.array([getattr(cp.clearance, name) for cp in eq.couplings], dtype=float
+                     ).reshape(-1, 1) for name in ("alpha", "b_plus", "b_minus"))
         self._eigen: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
         # decompositions by stage code, for up to _CODED_COUPLINGS couplings (2^couplings codes;
         # -1 not met yet, -2 none)
@@ -368,9 +368,8 @@ class _Stages:
         """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
         couplings' series are u (couplings, 2H+1)."""
         values = u @ fourier.basis((u.shape[1] - 1) // 2, tau).T
-        if not self.smooth:  # every law exact: alpha inside its transitions, 1 outside
-            return np.where((values > self._upper) | (values < self._lower), 1.0,
-                            self._alpha).T
+        if not self.smooth:  # every law exact: all couplings at once
+            return exact_slope(values, self._alpha, self._b_plus, self._b_minus).T
         return np.array([cp.clearance.slope(v) for cp, v in zip(self.couplings, values)]
                         ).reshape(len(self.couplings), tau.size).T
 
