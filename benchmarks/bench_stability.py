@@ -6,9 +6,9 @@ Every curve runs in a fresh process (its Functions built by a short curve first,
 timing, and one at the high end where the first needed no Hill); this tree and the baseline
 alternate, REPEAT times each, and the ratios are of the minimum and of the median seconds
 measured in this one run (machine-dependent: compare the ratios). Printed per run: seconds,
-points, R-and-Jacobian evaluations per point, Hill eigenproblems and orbit monodromies per
-point, special points, and the worst Liouville mismatch |log|prod mu| + tr(M^-1 C) T| of each
-method's results along the curve.
+points, R-and-Jacobian evaluations and those of R alone (chord steps) per point, Hill
+eigenproblems and orbit monodromies per point, special points, and the worst Liouville
+mismatch |log|prod mu| + tr(M^-1 C) T| of each method's results along the curve.
 
   0. per-point stability verdicts (where | |mu| - 1 | > 0.02) and special points of this tree
      against the baseline on Case 2 (Omega 0.2-1.6), Fig. 14 (0.2-1.5) and Fig. 12 (1.0-1.9),
@@ -63,6 +63,15 @@ for name, attr in (("hill", "floquet"), ("orbit", "orbit_monodromy"), ("tracked"
         setattr(frf, attr, counted(name, getattr(frf, attr)))
 if hasattr(frf, "OrbitMonodromy"):  # a curve's orbits, by the per-model form
     frf.OrbitMonodromy.__call__ = counted("orbit", frf.OrbitMonodromy.__call__)
+import continuation.pseudo_arclength as pa
+engine = getattr(pa, "PseudoArclength", None)
+residuals = [0]  # R alone, by the chord steps (a tree with them)
+if hasattr(engine, "_residual"):
+    alone = engine._residual
+    def counted_residual(self, z):
+        residuals[0] += 1
+        return alone(self, z)
+    engine._residual = counted_residual
 fields = frf.FRFOptions.__dataclass_fields__  # the baseline has fewer options
 options = frf.FRFOptions(**{k: v for k, v in opts.items() if k in fields})
 model = ten_dof_chain(0.1) if case == "chain" else cases.get_case(case)
@@ -74,6 +83,7 @@ frf.frequency_response(model, lo * w, (lo + 0.02) * w, settings, options)
 if options.stability and not counts["hill"]:
     frf.frequency_response(model, (hi - 0.02) * w, hi * w, settings, options)
 counts.update(hill=0, orbit=0, tracked=0)
+residuals[0] = 0
 worst.update(hill=0.0, orbit=0.0, tracked=0.0)
 t = time.perf_counter()
 r = frf.frequency_response(model, lo * w, hi * w, settings, options)
@@ -82,6 +92,7 @@ points = sum(len(b) for b in r.branches)
 hill_all = counts["hill"]
 out = {"seconds": t, "points": points, "branches": [len(b) for b in r.branches],
        "evaluations": sum(b.evaluations for b in r.branches) - hill_all,
+       "residuals": residuals[0],
        "hill": hill_all, "orbit": counts["orbit"], "tracked": counts["tracked"],
        "unconfirmed": sum(b.unconfirmed for b in r.branches), "liouville": worst,
        "special": [(s.kind, s.branch, s.omega / w) for s in r.special_points]}
@@ -102,7 +113,8 @@ def run(root: str, case: str, lo: float, hi: float, H: int, N: int, **opts) -> d
 def describe(d: dict) -> str:
     n = d["points"]
     return (f"{d['seconds']:.2f} s, {n} points {d['branches']}, per point "
-            f"{d['evaluations'] / n:.2f} R+J evaluations, {d['hill'] / n:.2f} Hill "
+            f"{d['evaluations'] / n:.2f} R+J evaluations, {d.get('residuals', 0) / n:.2f} of R "
+            f"alone, {d['hill'] / n:.2f} Hill "
             f"eigenproblems, {d.get('tracked', 0) / n:.2f} followed Hill sets, "
             f"{d['orbit'] / n:.2f} orbit monodromies; {d['unconfirmed']} exponent-selection "
             f"changes" + "".join(f"; worst Liouville mismatch of {label} {d['liouville'][k]:.1e}"

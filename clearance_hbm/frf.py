@@ -193,12 +193,18 @@ class _Tracer:
         self.lens = problem.lens
         self.omega = problem.omega
         p, s, nvar = self.p, self.s, hb.nvar
+        # R alone costs a quarter (one DOF) to a fifth (the 10-inertia chain) of R with its
+        # Jacobian at H 12 / N 256: the corrector's chord steps use it (continuation.newton)
+        R = buffered(hb.R)
         if self.lens is None:
             RJ = buffered(hb.RJ_dense)
 
             def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 out = RJ(y[:nvar], y[nvar], p) / s  # a copy: the buffer is reused
                 return out[:, 0], out[:, 1:]
+
+            def residual(y: np.ndarray) -> np.ndarray:
+                return R(y[:nvar], y[nvar], p)[:, 0] / s
             name = "omega [rad/s]"  # messages say the unit: summaries show Omega beside them
         else:
             lens, w = self.lens, float(problem.omega)
@@ -208,11 +214,14 @@ class _Tracer:
             def evaluate(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 out = RJd(y[:nvar], w, lens.parameters(p, y[nvar]))
                 return out[:, 0] / s, out[:, columns] / s
+
+            def residual(y: np.ndarray) -> np.ndarray:
+                return R(y[:nvar], w, lens.parameters(p, y[nvar]))[:, 0] / s
             name = lens.name
 
         scale = np.append(np.repeat(xscale, settings.size), value_scale)
         self.problem = ContinuationProblem(evaluate, scale, bounds={-1: bounds},
-                                           names={-1: name})
+                                           names={-1: name}, residual=residual)
         self.engine = PseudoArclength(self.problem, options.continuation)
         self.hill_evaluations = 0
         self.orbit_evaluations = 0

@@ -14,10 +14,11 @@ import contextlib
 import os
 import sys
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Protocol, Sequence
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import get_lapack_funcs
 
 from formulation.errors import InputError, check_int, check_positive
 
@@ -208,6 +209,97 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
         else:
             return NewtonIterate(x, False, k + 1, norm, J, "line search failed")
         x, r, J, norm = xt, rt, Jt, nt
+    return NewtonIterate(x, False, max_iter, norm, J, "maximum iterations reached")
+
+
+# LAPACK's LU itself: scipy.linalg.lu_factor's checks cost as much as the factorisation of the
+# one-DOF bordered system's 26 rows
+_GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), dtype=np.float64)
+
+#: a chord step must cut the residual at least this much, or the Jacobian is evaluated anew
+CHORD_CONTRACTION = 0.25
+
+
+class Solver(Protocol):
+    """Solves a fixed linear system: x = A^-1 b for the A it was made for."""
+
+    def solve(self, b: np.ndarray) -> np.ndarray: ...
+
+
+class Factors:
+    """The LU factors of a square matrix, for :func:`chord_newton` (None from :meth:`of` where
+    the matrix is singular or not finite)."""
+
+    __slots__ = ("lu", "piv")
+
+    def __init__(self, lu: np.ndarray, piv: np.ndarray) -> None:
+        self.lu, self.piv = lu, piv
+
+    @classmethod
+    def of(cls, A: np.ndarray) -> "Factors | None":
+        lu, piv, info = _GETRF(A)
+        if info != 0 or not np.isfinite(lu[-1, -1]):
+            return None
+        return cls(lu, piv)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return _GETRS(self.lu, self.piv, b)[0]
+
+
+def chord_newton(residual: Callable[[np.ndarray], np.ndarray],
+                 fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray,
+                 tol: float, max_iter: int, factors: Solver, *,
+                 norm_rows: int | None = None) -> NewtonIterate:
+    """:func:`newton` with the Jacobian kept from an earlier point while it serves: the chord
+    method, from ``factors`` (solving with an approximate Jacobian, e.g. the LU of the previous
+    point's in a continuation), with ``residual`` (x -> r alone) at each iterate.
+
+    Where a residual alone costs much less than with its Jacobian (a quarter to a fifth for
+    the harmonic balance's, and no factorisation per step), several chord steps cost less than
+    the two or three Newton steps they replace. ``fun`` (r and dr/dx) is evaluated instead
+    where the iterate is predicted converged (the last step's contraction applied to its
+    residual is below tol / 2), so that the result has the Jacobian at its own point as
+    :func:`newton`'s has; and where a step cut the residual by less than CHORD_CONTRACTION, or
+    the prediction failed, the iteration goes on from that Jacobian (a Newton step, and chord
+    steps on its factors after it). Converged when ||r[:norm_rows]||_inf <= tol, as
+    :func:`newton`; at most ``max_iter`` steps."""
+    rows = slice(None, norm_rows)
+
+    def measure(r: np.ndarray) -> float:
+        part = r[rows]
+        return float(np.max(np.abs(part))) if part.size else 0.0
+
+    x = np.array(x0, dtype=float)
+    r, J = residual(x), None
+    norm = measure(r)
+    rate = 1.0
+    for k in range(max_iter + 1):
+        checkpoint()
+        if not np.isfinite(norm):
+            return NewtonIterate(x, False, k, norm, None, "residual not finite")
+        if norm <= tol:
+            if J is None:
+                r, J = fun(x)
+                norm = min(norm, measure(r))
+            return NewtonIterate(x, True, k, norm, J, "converged")
+        if k == max_iter:
+            break
+        x = x - factors.solve(r)
+        if rate * norm <= 0.5 * tol:
+            r, J = fun(x)
+        else:
+            r, J = residual(x), None
+        new = measure(r)
+        rate, norm = new / norm, new
+        if new <= tol or not np.isfinite(new):
+            continue
+        if J is None and rate > CHORD_CONTRACTION:
+            r, J = fun(x)
+        if J is not None:
+            fresh = Factors.of(J)
+            if fresh is None:
+                return NewtonIterate(x, False, k + 1, norm, J, "singular Jacobian")
+            factors, J, rate = fresh, None, 1.0
     return NewtonIterate(x, False, max_iter, norm, J, "maximum iterations reached")
 
 

@@ -35,6 +35,11 @@ class ContinuationOptions:
     tol : max |R| (as returned by the evaluator, which should scale it) of a recorded point.
     max_angle : largest accepted turn of the tangent between two points (rad).
     max_displacement : largest accepted corrector move, relative to the step.
+    target_chord_steps : ``target_corrections`` for a corrector of chord steps (a problem with
+        ``residual``; up to 2 max_corrections of them): they contract linearly, each about
+        ten times at the steps that Newton's three iterations give on Fig. 14's curve, so
+        eight of them give about as many points (266 against 254; the 10-inertia chain's
+        1055 against 1067, measured).
     corner_step : steps this short are accepted whatever the tangent's turn. The AFT residual
         of an exact clearance is only piecewise smooth (a kink wherever a time sample crosses a
         transition), so its solution path has corners where the tangent jumps however short the
@@ -47,6 +52,7 @@ class ContinuationOptions:
     tol: float = 1e-10
     max_corrections: int = 8
     target_corrections: int = 3
+    target_chord_steps: int = 8
     max_angle: float = 0.25
     max_displacement: float = 0.5
     corner_step: float = 1e-5
@@ -59,6 +65,7 @@ class ContinuationOptions:
             check_positive(name, getattr(self, name))
         check_int("max_corrections", self.max_corrections, 1)
         check_int("target_corrections", self.target_corrections, 1)
+        check_int("target_chord_steps", self.target_chord_steps, 1)
         check_int("max_points", self.max_points, 2)
         if not self.min_step <= self.step <= self.max_step:
             raise InputError(f"need min_step <= step <= max_step (got {self.min_step:g}, "
@@ -77,6 +84,10 @@ class ContinuationProblem:
     bounds : {index: (lo, hi)}: the path ends where a coordinate leaves its interval (the last
         point is corrected onto the bound); the parameter's own bounds are among them.
     names : {index: name} for messages ("reached w = 1.5").
+    residual : optional y -> R alone, where it costs much less than ``evaluate``: the corrector
+        then takes chord steps on the previous point's Jacobian
+        (:func:`continuation.newton.chord_newton`) and evaluates the Jacobian only where it
+        needs it.
     """
 
     evaluate: Evaluate
@@ -84,6 +95,7 @@ class ContinuationProblem:
     parameter: int = -1
     bounds: Mapping[int, tuple[float, float]] = field(default_factory=dict)
     names: Mapping[int, str] = field(default_factory=dict)
+    residual: Callable[[np.ndarray], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         scale = np.asarray(self.scale, dtype=float).ravel()
@@ -205,7 +217,8 @@ class ContinuationResult:
     events: list[LocatedEvent] = field(default_factory=list)
     status: str = ""
     message: str = ""
-    evaluations: int = 0
+    evaluations: int = 0  # of R with its Jacobian
+    residual_evaluations: int = 0  # of R alone (chord steps)
     unconfirmed: dict[str, int] = field(default_factory=dict)
     bound: tuple[int, float] | None = None  # (coordinate, value) of the bound reached
 

@@ -16,14 +16,22 @@ LU (QR again if that system is singular). Corrector: Newton on the bordered syst
 [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent), which
 passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose corrector of the former
 homotopy follower did the same job; on the homotopy of every test case this one needs no more
-evaluations, so one corrector stays.)
+evaluations, so one corrector stays.) Where the problem gives R alone (``residual``), the
+Newton iteration keeps the previous point's bordered matrix, factorised already for its
+tangent, while it contracts fast (chord steps, :func:`continuation.newton.chord_newton`; the
+last row turned from t_prev to t by Sherman-Morrison, :class:`_Bordered`), and evaluates the
+Jacobian where the iterate is predicted converged, so that the point's Jacobian is its own:
+on the 10-inertia chain at H 12 R alone costs a fifth of R with its Jacobian, and a point
+then takes about 5 of the one and 1.1 of the other with one LU, against 3.15 of the latter
+and 3 LUs (measured).
 
 Step control: a step is rejected and retried shorter when the corrector fails, when it moved the
 point far from the prediction, or when the tangent turned by more than ``max_angle``; an accepted
-step is grown or shrunk so that the corrector needs about ``target_corrections`` iterations and the
-tangent turns by about half of ``max_angle``. Narrow overhangs (folds close together in w) turn the
-tangent quickly, so the angle criterion shortens the step there before the path can jump across.
-A point is recorded only when its residual is within ``tol``.
+step is grown or shrunk so that the corrector needs about ``target_corrections`` iterations (or
+``target_chord_steps`` chord steps) and the tangent turns by about half of ``max_angle``.
+Narrow overhangs (folds close together in w) turn the tangent quickly, so the angle criterion
+shortens the step there before the path can jump across. A point is recorded only when its
+residual is within ``tol``.
 
 Events: test functions evaluated at every point (the fold test, the parameter component of the
 tangent, is built in); a sign change between two points is located by Brent's method along the
@@ -40,7 +48,7 @@ import scipy.linalg
 import scipy.optimize
 
 from .interrupts import checkpoint
-from .newton import newton
+from .newton import Factors, chord_newton, newton
 from .problem import (BAD_START, MAX_POINTS, MIN_STEP, REACHED_BOUND, STOPPED,
                       ContinuationOptions, ContinuationPoint, ContinuationProblem,
                       ContinuationResult, Event, LocatedEvent, LocatorFailed, NotACrossing,
@@ -62,6 +70,7 @@ class PseudoArclength:
         self.scale = problem.scale
         self.options = options
         self.evaluations = 0
+        self.residual_evaluations = 0  # of R alone (problem.residual), by chord steps
         self.message = ""
         self.status = ""
         self.bound: tuple[int, float] | None = None
@@ -79,40 +88,61 @@ class PseudoArclength:
             return np.full(n - 1, np.nan), np.full((n - 1, n), np.nan)
         return np.asarray(r, dtype=float).ravel(), np.asarray(J, dtype=float) * self.scale
 
+    def _residual(self, z: np.ndarray) -> np.ndarray:
+        self.residual_evaluations += 1
+        try:
+            r = self.problem.residual(z * self.scale)
+        except np.linalg.LinAlgError:  # as in _eval
+            return np.full(self.problem.size - 1, np.nan)
+        return np.asarray(r, dtype=float).ravel()
+
     @staticmethod
     def _null_vector(Jz: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+        return PseudoArclength._tangent(Jz, previous)[0]
+
+    @staticmethod
+    def _tangent(Jz: np.ndarray, previous: np.ndarray | None
+                 ) -> tuple[np.ndarray, "_Bordered | None"]:
+        """The unit null vector of Jz oriented along ``previous``, and the factors of
+        [Jz; previous] where it came from them (the next corrector's chord matrix), else None."""
         if previous is not None:
             # [J; t_prev] t = [0; 1]: the null vector with t_prev . t = 1 > 0, one LU instead
             # of a full QR; QR only if the previous tangent is (nearly) normal to the new one
-            try:
-                t = np.linalg.solve(np.vstack([Jz, previous]),
-                                    np.append(np.zeros(Jz.shape[0]), 1.0))
-                norm = float(np.linalg.norm(t))
+            chord = _Bordered.of(Jz, previous)
+            if chord is not None:
+                norm = float(np.linalg.norm(chord.u))
                 if np.isfinite(norm) and 0.0 < norm < 1e8:
-                    return t / norm
-            except np.linalg.LinAlgError:
-                pass
+                    return chord.u / norm, chord
         Q, _ = scipy.linalg.qr(Jz.T, mode="full", check_finite=False)
         t = Q[:, -1]
         if previous is not None and t @ previous < 0:
             t = -t
-        return t
+        return t, None
 
     def tangent(self, y: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         """Unit tangent (scaled) at a point, oriented along ``previous`` if given."""
         _, Jz = self._eval(np.asarray(y, float) / self.scale)
         return self._null_vector(Jz, previous)
 
-    def correct(self, z_pred: np.ndarray, normal: np.ndarray
+    def correct(self, z_pred: np.ndarray, normal: np.ndarray, chord: "_Bordered | None" = None
                 ) -> tuple[np.ndarray, int, float, np.ndarray] | None:
-        """Newton on [R(z); normal . (z - z_pred)] = 0; (z, iterations, |R|, J_z) or None."""
+        """Newton on [R(z); normal . (z - z_pred)] = 0; (z, iterations, |R|, J_z) or None.
+        With ``chord`` (the LU of a nearby point's bordered matrix) and the problem's
+        ``residual``, chord steps on it (:func:`continuation.newton.chord_newton`)."""
         def bordered(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             r, Jz = self._eval(z)
             return np.append(r, normal @ (z - z_pred)), np.vstack([Jz, normal])
 
         # the hyperplane row is linear and holds from the start: |R| alone decides
-        it = newton(bordered, z_pred, self.options.tol, self.options.max_corrections,
-                    norm_rows=-1)
+        if chord is not None and self.problem.residual is not None:
+            def residual(z: np.ndarray) -> np.ndarray:
+                return np.append(self._residual(z), normal @ (z - z_pred))
+
+            it = chord_newton(residual, bordered, z_pred, self.options.tol,
+                              2 * self.options.max_corrections, chord, norm_rows=-1)
+        else:
+            it = newton(bordered, z_pred, self.options.tol, self.options.max_corrections,
+                        norm_rows=-1)
         if not it.converged:
             return None
         return it.x, it.iterations, it.norm, it.jacobian[:-1]
@@ -164,8 +194,9 @@ class PseudoArclength:
             t = self._null_vector(Jz0, None)
             if t[jp] * direction < 0:
                 t = -t
+            chord = _Bordered.of(Jz0, t)
         else:
-            t = self._null_vector(Jz0, np.asarray(tangent, float))
+            t, chord = self._tangent(Jz0, np.asarray(tangent, float))
         z = y0 / self.scale
         s = 0.0
         count = 1
@@ -175,13 +206,14 @@ class PseudoArclength:
         while count < o.max_points:
             checkpoint()
             pred = z + h * t
-            trial = self.correct(pred, t)
+            solver = None if chord is None or pb.residual is None else chord.normal(t)
+            trial = self.correct(pred, t, solver)
             reason = ""
             if trial is None:
                 reason = "corrector failed"
             else:
                 z_new, k, norm, Jz = trial
-                t_new = self._null_vector(Jz, t)
+                t_new, chord_new = self._tangent(Jz, t)
                 angle = float(np.arccos(np.clip(t @ t_new, -1.0, 1.0)))
                 moved = float(np.linalg.norm(z_new - pred)) / h
                 if angle > o.max_angle and h > o.corner_step:
@@ -218,10 +250,11 @@ class PseudoArclength:
                 h = max(o.min_step, 0.5 * h)
                 continue
             s += float(np.linalg.norm(z_new - z))
-            z, t = z_new, t_new
+            z, t, chord = z_new, t_new, chord_new
             count += 1
             yield ContinuationPoint(z * self.scale, t.copy(), k, norm, s, Jz / self.scale)
-            factor = min(o.growth, np.sqrt(o.target_corrections / max(k, 1)),
+            target = o.target_corrections if solver is None else o.target_chord_steps
+            factor = min(o.growth, np.sqrt(target / max(k, 1)),
                          0.5 * o.max_angle / max(angle, 1e-12))
             h = float(np.clip(h * max(factor, 0.5), o.min_step, o.max_step))
         self.status = MAX_POINTS
@@ -249,6 +282,7 @@ class PseudoArclength:
         if not h_b > 0 or not g_a * g_b < 0:
             return None
         za = a.y / self.scale
+        chord = None if a.jacobian is None else _Bordered.of(a.jacobian * self.scale, a.tangent)
         trials: dict[float, ContinuationPoint] = {}
         values: dict[float, float] = {0.0: g_a, h_b: g_b}
         last: list[ContinuationPoint] = []
@@ -257,7 +291,7 @@ class PseudoArclength:
         def g(h: float) -> float:
             if h in values:
                 return values[h]
-            trial = self.correct(za + h * a.tangent, a.tangent)
+            trial = self.correct(za + h * a.tangent, a.tangent, chord)
             if trial is None:
                 raise _TrialFailed
             z, k, norm, Jz = trial
@@ -304,7 +338,7 @@ class PseudoArclength:
         callback : called with the result after each point (progress).
         """
         result = ContinuationResult()
-        evals0 = self.evaluations
+        evals0, residuals0 = self.evaluations, self.residual_evaluations
         previous: list[float] | None = None
         points = result.points
         for cp in self.follow(y0, direction, tangent, step):
@@ -339,6 +373,7 @@ class PseudoArclength:
             result.status, result.message = self.status, self.message
             result.bound = self.bound
         result.evaluations = self.evaluations - evals0
+        result.residual_evaluations = self.residual_evaluations - residuals0
         return result
 
     def _event(self, result: ContinuationResult, ev: Event, a: ContinuationPoint,
@@ -376,6 +411,44 @@ class PseudoArclength:
             detail = verdict
         result.events.append(LocatedEvent(ev.name, len(result.points) - 2, found, located,
                                           detail))
+
+
+class _Bordered:
+    """The LU factors of a bordered matrix [J; row] with u = [J; row]^-1 e_n, solving
+    [J; normal] x = b for another last row (Sherman-Morrison: one product more per solve).
+    The tangent's system [J; t_prev] t = e_n is one such, factorised already: the next step's
+    corrector, normal to t = u / |u|, takes its chord steps on it (the last row t_prev instead
+    of t would leave a part of the error of the size of the tangent's turn in each step)."""
+
+    __slots__ = ("factors", "row", "u", "d", "c")
+
+    def __init__(self, factors: Factors, row: np.ndarray, u: np.ndarray) -> None:
+        self.factors, self.row, self.u = factors, row, u
+        self.d: np.ndarray | None = None
+        self.c = 1.0
+
+    @classmethod
+    def of(cls, J: np.ndarray, row: np.ndarray) -> "_Bordered | None":
+        factors = Factors.of(np.vstack([J, row]))
+        if factors is None:
+            return None
+        return cls(factors, row, factors.solve(np.append(np.zeros(J.shape[0]), 1.0)))
+
+    def normal(self, n: np.ndarray) -> "_Bordered | None":
+        """The same factors solving with the last row ``n`` (None where that is singular)."""
+        d = n - self.row
+        c = 1.0 + float(d @ self.u)
+        if not abs(c) > 1e-8:
+            return None
+        out = _Bordered(self.factors, self.row, self.u)
+        out.d, out.c = d, c
+        return out
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        y = self.factors.solve(b)
+        if self.d is None:
+            return y
+        return y - self.u * (float(self.d @ y) / self.c)
 
 
 class _TrialFailed(Exception):

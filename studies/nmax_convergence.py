@@ -56,22 +56,24 @@ def smallest_nmax(nmax: Sequence[int], errors: Sequence[float], reference: float
     return answer
 
 
-def check_points(model, branch, peaks: list[Peak]) -> SimulationSweep:
+def check_points(model, branch, peaks: list[Peak]) -> tuple[SimulationSweep, list[int]]:
     """Simulated steady states at the stable reference-branch point of largest p2p within each
     peak's half-prominence width, started on the HBM orbit there (a SimulationSweep, so that
-    hbm_at_sweep applies). Points within CHECK_MARGIN of |mu| = 1 are passed over: at a fold
-    tip the orbit exists only for n_max whose fold lies beyond that frequency, which would
-    turn a comparison of accuracy into one of fold positions."""
-    Om, period, coefficients = [], [], []
+    hbm_at_sweep applies), and the indices in ``peaks`` of the peaks checked. Points within
+    CHECK_MARGIN of |mu| = 1 are passed over: at a fold tip the orbit exists only for n_max
+    whose fold lies beyond that frequency, which would turn a comparison of accuracy into one
+    of fold positions."""
+    Om, period, coefficients, checked = [], [], [], []
     values = {k: [] for k in ("mean", "max", "min", "rms", "p2p")}
     stable, p2p = branch.stable, branch.column("p2p")
-    for pk in peaks:
+    for j, pk in enumerate(peaks):
         lo, hi = pk.points[0], min(len(branch), pk.points[1] + 1)
         mu = np.array([np.abs(pt.multipliers).max() for pt in branch.points[lo:hi]])
         cand = np.where((stable[lo:hi] == 1) & (mu < 1.0 - CHECK_MARGIN), p2p[lo:hi], -np.inf)
         if not np.isfinite(cand).any():
             continue
         i = lo + int(np.argmax(cand))
+        checked.append(j)
         r = simulate(model, float(branch.omega[i]), branch.solution(i).state(0.0),
                      options=SWEEP_SIMULATION)
         Om.append(float(branch.omega[i] / model.reference_frequency()))
@@ -80,7 +82,8 @@ def check_points(model, branch, peaks: list[Peak]) -> SimulationSweep:
         for k in values:
             values[k].append(getattr(r.summary, k))
     return SimulationSweep("NS", np.array(Om), np.array(period, dtype=int),
-                           {k: np.array(v) for k, v in values.items()}, None, 0.0, coefficients)
+                           {k: np.array(v) for k, v in values.items()}, None, 0.0,
+                           coefficients), checked
 
 
 def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float, float],
@@ -137,8 +140,11 @@ def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float
                          f"of n_max {ref_n}")
 
     # independent check by simulation at the reference peaks' frequencies
-    targets = [pk for pk in [strongest(peaks[ref_n], 1), *ref_peaks.values()] if pk]
-    sims = check_points(model, curves[ref_n].branches[0], targets)
+    # named by the peak, not by the check point's Omega (which moves with the recorded points)
+    targets = [(name, pk) for name, pk in [("primary", strongest(peaks[ref_n], 1)),
+                                           *((f"peak{k}", ref_peaks[k]) for k in ORDERS)] if pk]
+    sims, checked = check_points(model, curves[ref_n].branches[0], [pk for _, pk in targets])
+    peak_names = [targets[j][0] for j in checked]
     errors = {}
     for n in nmax:
         hb = hbm_at_sweep(model, sims, n)
@@ -155,13 +161,14 @@ def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float
                    f"solution for n_max {failed} (NaN in the tables): near a super-harmonic "
                    "peak's fold the truncated system's branch sits at another frequency, so "
                    "there is no solution of that n_max near the simulated orbit there")
-    for j, Om in enumerate(sims.Omega):
+    for j, (Om, peak) in enumerate(zip(sims.Omega, peak_names)):
         if sims.period[j] != 1:
             continue
         errs = [errors[n][j] for n in nmax]
-        study.report(f"{tag}_sim_error_Omega{Om:.3f}", dict(zip(map(str, nmax), errs)),
-                     f"{label}: |HBM - NS| of max/min at Omega {Om:.4f} per n_max")
-        study.report(f"{tag}_sim_nmax_needed_Omega{Om:.3f}",
+        study.report(f"{tag}_sim_error_{peak}", dict(zip(map(str, nmax), errs)),
+                     f"{label}: |HBM - NS| of max/min at Omega {Om:.4f} ({peak} peak) per "
+                     "n_max")
+        study.report(f"{tag}_sim_nmax_needed_{peak}",
                      smallest_nmax(nmax, errs, sims["p2p"][j], TOLERANCES["1e-3 rad"]),
                      f"{label}: smallest n_max with |HBM - NS| < 1e-3 rad at Omega {Om:.4f}")
 

@@ -14,6 +14,7 @@ import pytest
 
 from clearance_hbm.branch import FOLD, PERIOD_DOUBLING
 from clearance_hbm.frf import FRFOptions, frequency_response
+from clearance_hbm.point import solve_point
 from clearance_hbm.results_io import load_response, save_response
 from clearance_hbm.validate import format_table, sample_points, validate_response
 from continuation.pseudo_arclength import ContinuationOptions
@@ -23,6 +24,7 @@ from formulation.model_io import load_model
 from formulation.models import SdofModel
 from formulation.residual import HBSettings
 from simulation import simulate
+from simulation.shooting import shoot
 
 EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                         "clearance_hbm", "examples")
@@ -162,7 +164,8 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     """Case 2's curve at H 12 has a point at the fold at Omega 0.23785 where shooting at fixed
     frequency finds no orbit (its mismatch stalls at 1.2e-4): validate checks the neighbour
     off the fold instead and says so; a fold point where shooting converges is checked itself
-    (the overhang's at Omega 0.24237, 2.5e-4 off by truncation, the README's FAIL)."""
+    (the overhang's at Omega 0.24237, 2.5e-4 to 3.6e-4 off by truncation, the README's FAIL:
+    the same orbit solved at H 24 is within 1e-4 of shooting's)."""
     response, _ = case2_curve
     w = response.branches[0].omega / response.reference_frequency
     turns = [i for i in range(1, w.size - 1) if (w[i] - w[i - 1]) * (w[i + 1] - w[i]) < 0]
@@ -173,7 +176,15 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     overhang = min(turns, key=lambda i: abs(w[i] - 0.24237))
     row = validate_response(response, points=[(0, overhang)])[0]
     assert row.converged and row.index == overhang and row.message == ""
-    assert 2e-4 < row.error < 3e-4
+    assert 1e-4 < row.error < 1e-3
+    pt = response.branches[0].points[overhang]
+    padded = np.zeros((1, 49))
+    padded[:, :25] = pt.coefficients
+    finer = solve_point(response.model, pt.omega, HBSettings(24, 512), initial=padded)
+    shot = shoot(response.model, finer.omega, finer.state(0.0), 1)
+    assert finer.converged and shot.converged
+    a, b = finer.summary(), shot.summary
+    assert max(abs(a.max - b.max), abs(a.min - b.min), abs(a.mean - b.mean)) < 1e-4
     assert "next to the fold point" in format_table(
         validate_response(response, points=[(0, fold)]), 1e-4)
 
@@ -205,9 +216,10 @@ def test_validate_reports_both_methods_where_hill_is_wrong():
     keeps it where Hill fails its check) and passes; validate shows and counts Hill's miss."""
     model = load_model(os.path.join(EXAMPLES, "clutch_and_gear.toml"))
     w_r = model.reference_frequency()
-    r = frequency_response(model, 0.3 * w_r, 0.316 * w_r, HBSettings(12, 256),
+    # the curve's last point lands on its end, at that frequency whatever the steps
+    r = frequency_response(model, 0.3 * w_r, 0.30819 * w_r, HBSettings(12, 256),
                            FRFOptions(branch_switching=False))
-    i = int(np.argmin(np.abs(r.branches[0].omega / w_r - 0.30819)))
+    i = len(r.branches[0]) - 1
     row = validate_response(r, points=[(0, i)])[0]
     assert row.converged and not row.near_critical and not row.monodromy_stable
     assert row.hill_full_stable and row.hill_liouville_error > 0.01 and not row.agrees("hill")
@@ -229,8 +241,8 @@ def test_case2_accuracy_away_from_critical_points(case2_validation):
 
 @pytest.mark.xfail(strict=True, reason="measured at H = 12, per_branch = 6: two sampled points "
                    "of the q = 2 branch from Omega 0.408 miss 1e-4, both near critical: "
-                   "Omega 0.40824 (next to the doubling, |mu| 0.999) error 4.8e-4, Omega 0.45547 "
-                   "(next to a fold, |mu| 1.017) error 1.2e-4; at H = 24 both are within 6e-5")
+                   "Omega 0.40824 (next to the doubling, |mu| 0.999) error 4.8e-4, Omega 0.45396 "
+                   "(next to a fold, |mu| 1.030) error 1.1e-4; at H = 24 both are within 6e-5")
 def test_case2_accuracy_at_every_sampled_point_above_0_3(case2_validation):
     rows = [r for r in case2_validation if r.Omega >= 0.3]
     errors = [(round(r.Omega, 5), r.q, r.error) for r in rows if r.error > 1e-4]
@@ -240,7 +252,7 @@ def test_case2_accuracy_at_every_sampled_point_above_0_3(case2_validation):
 @pytest.mark.slow
 def test_case2_accuracy_at_h24():
     """At H = 24, N = 512 every sampled point is within 1e-4 of shooting, the super-harmonic
-    overhang near Omega 0.24 included (its H = 12 error, 2.5e-4, is truncation)."""
+    overhang near Omega 0.24 included (its H = 12 error, 1.7e-4 to 3.6e-4, is truncation)."""
     response = frequency_response(case2(), 0.2, 1.6, HBSettings(24, 512))
     rows = validate_response(response, per_branch=12)
     assert len(rows) >= 30 and all(r.converged for r in rows)

@@ -27,12 +27,12 @@ def test_superharmonic_peak_needs_a_second_harmonic(summary: dict) -> None:
 
 def test_error_against_simulation_falls_with_nmax(summary: dict) -> None:
     n = summary["numbers"]
-    keys = [k for k in n if k.startswith("fig14_sim_error_Omega")]
+    keys = [k for k in n if k.startswith("fig14_sim_error_")]
     assert len(keys) >= 2  # primary and Omega_P/2 peaks, both checked by simulation
     for k in keys:
         e = n[k]
         assert e["1"] > e["2"] > e["4"]
-    primary = n["fig14_sim_error_Omega0.689"]
+    primary = n["fig14_sim_error_primary"]
     assert primary["4"] < 1e-3 < primary["1"]
 
 
@@ -43,5 +43,5 @@ def test_full_convergence(tmp_path) -> None:
     for tag in ("case2", "fig14"):
         need = n[f"{tag}_primary_nmax_needed_1e-3rad"]
         assert need is not None and need <= 12
-    sims = [v for k, v in n.items() if k.startswith("fig14_sim_error_Omega")]
+    sims = [v for k, v in n.items() if k.startswith("fig14_sim_error_")]
     assert sims and all(e["24"] < 1e-3 for e in sims)

@@ -12,6 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
+from formulation.solution import HBMSolution
 from simulation.shooting import shoot
 from simulation.timedomain import SimulationOptions, simulate
 from studies import table3_identification as t3
@@ -56,7 +57,11 @@ def test_sidedness_against_simulation(case2_curves):
         i = int(np.argmin(np.abs(b.omega - peak.omega)))
         if b.stable[i] == 0:
             pytest.skip("the point nearest the peak is unstable")
-        sim = simulate(model, peak.omega, b.solution(i).state(0.0), 0.0, SIM)
+        # from the located peak's own orbit: the nearest recorded point lies at another
+        # frequency, and at this one its state can lie in the small orbit's basin (it did,
+        # 2.6e-4 off in Omega next to the overhang's fold)
+        orbit = HBMSolution(model, r.settings, peak.omega, peak.coefficients, True, 0, 0.0)
+        sim = simulate(model, peak.omega, orbit.state(0.0), 0.0, SIM)
         assert sim.period == 1
         assert t3._sides(sim.summary.max, sim.summary.min) == hbm_sides
         assert hbm_sides == {"case1": 1, "case2": 2}[variant]
