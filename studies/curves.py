@@ -70,18 +70,25 @@ def largest_stable(response: FrequencyResponse, q: int, window: tuple[float, flo
 def values_at(response: FrequencyResponse, Omega: float, quantity: str,
               periods: Sequence[int] | None = (1,)) -> list[tuple[float, int]]:
     """Every solution of ``response`` at Omega on branches of period q in ``periods`` (all if
-    None): (``quantity`` interpolated linearly on each segment that spans Omega, stability flag
-    of the nearer of its two points)."""
+    None): (``quantity`` interpolated linearly on each segment that spans Omega, stability
+    flag there). Stability changes only at the located special points: on a segment with one,
+    the flag is that of the segment's end on Omega's side of it, else of the nearer end (a
+    sweep point at Omega 0.46 of Case 2 lies 0.53 of the way along a segment whose doubling
+    at 0.46326 is beyond it: the nearer end is stable, Omega's side is not)."""
     out = []
     w_r = response.reference_frequency
     for b in response.branches:
         if len(b) < 2 or (periods is not None and b.q not in periods):
             continue
         x, y, st = b.omega / w_r, b.column(quantity), b.stable
+        changes = {sp.index: sp.omega / w_r for sp in b.special}
         lo, hi = np.minimum(x[:-1], x[1:]), np.maximum(x[:-1], x[1:])
         for i in np.flatnonzero((lo <= Omega) & (Omega <= hi)):
             t = 0.0 if x[i + 1] == x[i] else (Omega - x[i]) / (x[i + 1] - x[i])
-            out.append((float(y[i] + t * (y[i + 1] - y[i])), int(st[i] if t < 0.5 else st[i + 1])))
+            first = t < 0.5
+            if i in changes:
+                first = (Omega - changes[i]) * (x[i] - changes[i]) >= 0.0
+            out.append((float(y[i] + t * (y[i + 1] - y[i])), int(st[i] if first else st[i + 1])))
     return out
 
 

@@ -79,8 +79,11 @@ def _shooting_check(model, omega: float, coefficients: np.ndarray, q: int):
 @pytest.mark.slow
 def test_stability_agrees_with_shooting_at_sampled_points_at_h32(h32_response):
     """Hill's verdict against shooting's monodromy at about a dozen points of each branch
-    (those with | |mu| - 1 | > 0.02); the largest |mu| to 1e-3 where the HBM orbit equals
-    shooting's to 3e-5."""
+    (those with | |mu| - 1 | > 0.02); the largest |mu| to 1e-3 times max(1, |mu|) where the
+    HBM orbit equals shooting's to 3e-5. On the unstable period-1 stretch at Omega
+    0.674-0.689, where |mu| is 2.6-3.4, Hill at H 32 is 1.3e-4 to 1.5e-3 off shooting (5.7e-4
+    of |mu| at most, measured at each of its 7 points): absolute 1e-3 holds at only some of
+    them, and which of them the sample takes depends on the steps."""
     model = load_model(EXAMPLE)
     checked = 0
     for b in h32_response.branches:
@@ -92,7 +95,8 @@ def test_stability_agrees_with_shooting_at_sampled_points_at_h32(h32_response):
                 assert p.stable == sh.stable, (b.q, p.omega, p.multipliers, sh.multipliers)
                 checked += 1
             if mismatch < 3e-5:
-                assert abs(np.abs(p.multipliers).max() - sh.max_multiplier) < 1e-3, \
+                assert abs(np.abs(p.multipliers).max() - sh.max_multiplier) < \
+                    1e-3 * max(1.0, sh.max_multiplier), \
                     (b.q, p.omega, p.multipliers, sh.multipliers)
     assert checked >= 15, checked
 

@@ -171,3 +171,28 @@ def test_extreme_of_the_linear_curve_is_its_resonance_peak():
     assert abs(Om - math.sqrt(1 - 2 * zeta ** 2)) < 0.02
     assert abs(top - (Fm + peak)) < 1e-3 * peak and abs(bottom - (Fm - peak)) < 1e-3 * peak
     assert extreme(curve, "max", q=2) == (pytest.approx(math.nan, nan_ok=True), -math.inf)
+
+
+def test_values_at_reads_stability_on_omegas_side_of_a_located_doubling():
+    """Halfway between Case 2's doubling near Omega 0.463 and the middle of the segment it
+    was located on, the stability that values_at reads is shooting's there (the nearer end of
+    the segment lies on the doubling's other side)."""
+    from clearance_hbm.branch import PERIOD_DOUBLING
+    from clearance_hbm.point import solve_point
+    from formulation.residual import HBSettings
+    from simulation.shooting import shoot
+    from studies.curves import values_at
+
+    model = cases.case2(0.25)
+    curve = hbm_curve(model, 0.44, 0.48, harmonics=12, switching=False)
+    b, w = curve.branches[0], curve.reference_frequency
+    pd = next(s for s in b.special if s.kind == PERIOD_DOUBLING)
+    x0, x1, at = b.omega[pd.index] / w, b.omega[pd.index + 1] / w, pd.omega / w
+    Om = 0.5 * (at + 0.5 * (x0 + x1))
+    (value, flag), = values_at(curve, Om, "max")
+    near = pd.index if abs(Om - x0) < abs(Om - x1) else pd.index + 1
+    assert (Om - at) * (b.omega[near] / w - at) < 0  # the nearer end is across the doubling
+    sol = solve_point(model, Om * w, HBSettings(12, 256), initial=b.points[near].coefficients)
+    shot = shoot(model, Om * w, sol.state(0.0), 1)
+    assert sol.converged and shot.converged and abs(shot.max_multiplier - 1.0) > 1e-3
+    assert flag == int(shot.stable)
