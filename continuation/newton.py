@@ -144,6 +144,17 @@ class NewtonSolver:
                             norm, "ipopt-least-squares", str(stats.get("return_status", "")))
 
 
+def _max_norm(rows: int | None) -> Callable[[np.ndarray], float]:
+    """r -> ||r[:rows]||_inf (0 for no rows): the convergence measure of the Newton loops."""
+    part = slice(None, rows)
+
+    def measure(r: np.ndarray) -> float:
+        r = r[part]
+        return float(np.max(np.abs(r))) if r.size else 0.0
+
+    return measure
+
+
 @dataclass
 class NewtonIterate:
     """Where :func:`newton` ended: the iterate, its residual's max-norm and Jacobian there."""
@@ -170,12 +181,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.nd
     the next tangent, which the rootfinder does not return. ``norm_rows``: only r[:norm_rows]
     counts for convergence (rows that are linear and hold anyway, like the hyperplane's).
     """
-    rows = slice(None, norm_rows)
-
-    def measure(r: np.ndarray) -> float:
-        part = r[rows]
-        return float(np.max(np.abs(part))) if part.size else 0.0
-
+    measure = _max_norm(norm_rows)
     x = np.array(x0, dtype=float)
     r, J = fun(x)
     norm = measure(r)
@@ -263,12 +269,7 @@ def chord_newton(residual: Callable[[np.ndarray], np.ndarray],
     the prediction failed, the iteration goes on from that Jacobian (a Newton step, and chord
     steps on its factors after it). Converged when ||r[:norm_rows]||_inf <= tol, as
     :func:`newton`; at most ``max_iter`` steps."""
-    rows = slice(None, norm_rows)
-
-    def measure(r: np.ndarray) -> float:
-        part = r[rows]
-        return float(np.max(np.abs(part))) if part.size else 0.0
-
+    measure = _max_norm(norm_rows)
     x = np.array(x0, dtype=float)
     r, J = residual(x), None
     norm = measure(r)
