@@ -6,13 +6,14 @@ the paper's cases (all sdof with I = K = 1, so omega = Omega).
 The three nonlinear curves are computed once per module (about 2.5 s each).
 """
 
+import dataclasses
 import math
 import os
 
 import numpy as np
 import pytest
 
-from clearance_hbm.branch import FOLD, PERIOD_DOUBLING
+from clearance_hbm.branch import FOLD, PERIOD_DOUBLING, BranchPoint
 from clearance_hbm.frf import FRFOptions, frequency_response
 from clearance_hbm.point import solve_point
 from clearance_hbm.results_io import load_response, save_response
@@ -161,18 +162,29 @@ def case2_validation(case2_curve):
 
 
 def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
-    """Case 2's curve at H 12 has a point at the fold at Omega 0.23785 where shooting at fixed
-    frequency finds no orbit (its mismatch stalls at 1.2e-4): validate checks the neighbour
-    off the fold instead and says so; a fold point where shooting converges is checked itself
-    (the overhang's at Omega 0.24237, 2.5e-4 to 3.6e-4 off by truncation, the README's FAIL:
-    the same orbit solved at H 24 is within 1e-4 of shooting's)."""
+    """At Case 2's fold at Omega 0.23785 (H 12), taken as a point of its branch, shooting at
+    that fixed frequency finds no orbit (the ODE's fold lies a truncation error away):
+    validate checks the neighbour off the fold instead and says so; a fold point where
+    shooting converges is checked itself (the overhang's recorded turn near Omega 0.24237,
+    1.7e-4 to 3.6e-4 off by truncation, the README's FAIL: the same orbit solved at H 24 is
+    within 1e-4 of shooting's)."""
     response, _ = case2_curve
-    w = response.branches[0].omega / response.reference_frequency
-    turns = [i for i in range(1, w.size - 1) if (w[i] - w[i - 1]) * (w[i + 1] - w[i]) < 0]
-    fold = min(turns, key=lambda i: abs(w[i] - 0.23785))
-    row = validate_response(response, points=[(0, fold)])[0]
+    b0 = response.branches[0]
+    w = b0.omega / response.reference_frequency
+    sp = min((s for s in b0.special if s.kind == FOLD),
+             key=lambda s: abs(s.omega / response.reference_frequency - 0.23785))
+    # the located fold between its branch points, a point of a copy of the branch
+    fold = sp.index + 1
+    at_fold = dataclasses.replace(b0, points=b0.points[:fold] + [BranchPoint(
+        sp.omega, sp.coefficients, sp.multipliers, bool(np.abs(sp.multipliers).max() < 1.0))]
+        + b0.points[fold:])
+    folded = dataclasses.replace(response, branches=[at_fold] + response.branches[1:])
+    row = validate_response(folded, points=[(0, fold)])[0]
     assert row.converged and row.index in (fold - 1, fold + 1)
     assert f"point {fold} at a fold" in row.message and row.error < 1e-4
+    assert "next to the fold point" in format_table(
+        validate_response(folded, points=[(0, fold)]), 1e-4)
+    turns = [i for i in range(1, w.size - 1) if (w[i] - w[i - 1]) * (w[i + 1] - w[i]) < 0]
     overhang = min(turns, key=lambda i: abs(w[i] - 0.24237))
     row = validate_response(response, points=[(0, overhang)])[0]
     assert row.converged and row.index == overhang and row.message == ""
@@ -185,8 +197,6 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     assert finer.converged and shot.converged
     a, b = finer.summary(), shot.summary
     assert max(abs(a.max - b.max), abs(a.min - b.min), abs(a.mean - b.mean)) < 1e-4
-    assert "next to the fold point" in format_table(
-        validate_response(response, points=[(0, fold)]), 1e-4)
 
 
 def test_case2_stability_agrees_with_shooting(case2_validation):
