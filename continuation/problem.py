@@ -38,8 +38,8 @@ class ContinuationOptions:
     target_chord_steps : ``target_corrections`` for a corrector of chord steps (a problem with
         ``residual``; up to 2 max_corrections of them): they contract linearly, each about
         ten times at the steps that Newton's three iterations give on Fig. 14's curve, so
-        eight of them give about as many points (266 against 254; the 10-inertia chain's
-        1055 against 1067, measured).
+        eight of them give about as many points (249 against 254; the 10-inertia chain's
+        1048 against 1067, measured).
     corner_step : steps this short are accepted whatever the tangent's turn. The AFT residual
         of an exact clearance is only piecewise smooth (a kink wherever a time sample crosses a
         transition), so its solution path has corners where the tangent jumps however short the
