@@ -282,7 +282,9 @@ class PseudoArclength:
         if not h_b > 0 or not g_a * g_b < 0:
             return None
         za = a.y / self.scale
-        chord = None if a.jacobian is None else _Bordered.of(a.jacobian * self.scale, a.tangent)
+        # the chord matrix is an LU more: only where chord steps will use it
+        chord = None if a.jacobian is None or self.problem.residual is None else \
+            _Bordered.of(a.jacobian * self.scale, a.tangent)
         trials: dict[float, ContinuationPoint] = {}
         values: dict[float, float] = {0.0: g_a, h_b: g_b}
         last: list[ContinuationPoint] = []
