@@ -213,7 +213,7 @@ def _crossings(c: np.ndarray, levels: np.ndarray
     if H == 0 or L == 0:
         return none
     rows = c if c.ndim == 2 else np.broadcast_to(c, (L, c.shape[-1]))  # the series per level
-    amp = np.hypot(rows[:, 1::2], rows[:, 2::2])  # |X_k|
+    amp = fourier.amplitudes(rows)
     reach = np.abs(rows[:, 0] - levels)
     total = np.add.reduce(amp, axis=1)
     # what one evaluation of the series can resolve, per level
@@ -367,7 +367,7 @@ class _Stages:
     def slopes(self, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(k, couplings) stiffness slopes at the instants tau (k,) of the orbit whose
         couplings' series are u (couplings, 2H+1)."""
-        values = u @ fourier.basis((u.shape[1] - 1) // 2, tau).T
+        values = fourier.evaluate(u, tau)
         if not self.smooth:  # every law exact: all couplings at once
             return exact_slope(values, self._alpha, self._b_plus, self._b_minus).T
         return np.array([cp.clearance.slope(v) for cp, v in zip(self.couplings, values)]
