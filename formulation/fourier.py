@@ -104,6 +104,15 @@ def amplitudes(coefficients: np.ndarray) -> np.ndarray:
     return np.hypot(c[..., 1::2], c[..., 2::2])
 
 
+def pad(coefficients: np.ndarray, harmonics: int) -> np.ndarray:
+    """The same series with ``harmonics`` harmonics (rows of coefficients, 2H+1 columns): the
+    orders beyond the given ones zero (a start for Newton at a larger H)."""
+    c = np.asarray(coefficients, dtype=float)
+    out = np.zeros(c.shape[:-1] + (size(harmonics),))
+    out[..., :c.shape[-1]] = c
+    return out
+
+
 def project(values: np.ndarray, harmonics: int) -> np.ndarray:
     """Coefficients of a uniformly sampled period (last axis), by Gamma^+."""
     values = np.asarray(values, dtype=float)

@@ -67,12 +67,6 @@ def curve_amplitudes(response: FrequencyResponse) -> tuple[np.ndarray, np.ndarra
     return b.omega / response.reference_frequency, b.stable, amps
 
 
-def pad(coefficients: np.ndarray, harmonics: int) -> np.ndarray:
-    out = np.zeros((coefficients.shape[0], fourier.size(harmonics)))
-    out[:, :coefficients.shape[1]] = coefficients
-    return out
-
-
 def low_order_against_12(model: Model, response: FrequencyResponse, k: int
                          ) -> dict[str, np.ndarray]:
     """Along the n_max = k curve: harmonic k relative to the n_max = 12 first harmonic of the
@@ -87,7 +81,8 @@ def low_order_against_12(model: Model, response: FrequencyResponse, k: int
         out["A_k"][i] = sol.harmonic_amplitudes()[k - 1]
         out["A1_k"][i] = sol.harmonic_amplitudes()[0]
         out["max_k"][i] = sol.summary().max
-        ref = solve_point(model, sol.omega, settings, NEWTON, initial=pad(sol.coefficients, 12))
+        ref = solve_point(model, sol.omega, settings, NEWTON,
+                          initial=fourier.pad(sol.coefficients, 12))
         if ref.converged:
             out["A1_12"][i] = ref.harmonic_amplitudes()[0]
             out["max_12"][i] = ref.summary().max

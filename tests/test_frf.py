@@ -19,6 +19,7 @@ from clearance_hbm.point import solve_point
 from clearance_hbm.results_io import load_response, save_response
 from clearance_hbm.validate import format_table, sample_points, validate_response
 from continuation.pseudo_arclength import ContinuationOptions
+from formulation import fourier
 from formulation.cases import case2, fig12, fig14
 from formulation.errors import InputError
 from formulation.model_io import load_model
@@ -190,9 +191,8 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     assert row.converged and row.index == overhang and row.message == ""
     assert 1e-4 < row.error < 1e-3
     pt = response.branches[0].points[overhang]
-    padded = np.zeros((1, 49))
-    padded[:, :25] = pt.coefficients
-    finer = solve_point(response.model, pt.omega, HBSettings(24, 512), initial=padded)
+    finer = solve_point(response.model, pt.omega, HBSettings(24, 512),
+                        initial=fourier.pad(pt.coefficients, 24))
     shot = shoot(response.model, finer.omega, finer.state(0.0), 1)
     assert finer.converged and shot.converged
     a, b = finer.summary(), shot.summary
