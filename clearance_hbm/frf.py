@@ -821,7 +821,8 @@ class _Run:
 
         res = tr.engine.run(y0, direction=direction or 1.0, tangent=direction_vec,
                             monitor=monitor, events=events, stop=stop, callback=callback,
-                            exact=exact)
+                            exact=exact,
+                            ends=monitor.ends if isinstance(monitor, Screen) else None)
         branch.points = [tr.point(cp) for cp in res.points]
         self.total = before + len(branch.points)
         if isinstance(monitor, Screen):

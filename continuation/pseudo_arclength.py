@@ -324,7 +324,9 @@ class PseudoArclength:
             step: float | None = None, monitor: Monitor | None = None,
             events: Sequence[Event] = (), stop: Callable[[ContinuationResult], Stop | None]
             | None = None, callback: Callable[[ContinuationResult], None] | None = None,
-            exact: Monitor | None = None) -> ContinuationResult:
+            exact: Monitor | None = None,
+            ends: Callable[[ContinuationPoint, ContinuationPoint], tuple[Any, Any]] | None
+            = None) -> ContinuationResult:
         """Follow one branch (as :meth:`follow`) and return it as a result.
 
         monitor : computed at every recorded point and at every trial point of an event that
@@ -333,6 +335,9 @@ class PseudoArclength:
             decides events: at a sign change of a test that uses the data, both points get
             ``exact``'s data (it returns a point's data if that is exact already) and the tests
             are read again; the change is located with ``exact`` at every trial point.
+        ends : (a, b) -> the data of both ends of such a sign change, where reading each end by
+            ``exact`` alone could leave them of two methods (Screen.ends); default ``exact`` at
+            each.
         events : test functions; each sign change between consecutive points is located and
             confirmed (:class:`Event`), in the order given.
         stop : called with the result after each point and its events; a :class:`Stop` ends
@@ -353,8 +358,11 @@ class PseudoArclength:
             if previous is not None and exact is not None and \
                     any(ev.uses_data and g_a * g_b < 0
                         for ev, g_a, g_b in zip(events, previous, values)):
-                for pt in points[-2:]:
-                    pt.data = exact(pt)
+                if ends is not None:
+                    points[-2].data, cp.data = ends(points[-2], cp)
+                else:
+                    for pt in points[-2:]:
+                        pt.data = exact(pt)
                 previous = [float(ev.test(points[-2])) for ev in events]
                 values = [float(ev.test(cp)) for ev in events]
             if previous is not None:

@@ -43,12 +43,12 @@ monodromy are exact and Hill's selection adds nothing), it stands without a chec
 point where it is not is checked as a first one (on the 10-inertia chain at Omega 0.2 such a
 check was the curve's first Hill eigenproblem, and it counted towards Hill's consistent results).
 A test function of the multipliers that changes sign between two points is re-evaluated with
-the exact method at both (:meth:`Screen.exact`, which the continuation engine calls there) and
+the exact method at both (:meth:`Screen.ends`, which the continuation engine calls there) and
 the change is located with the exact method at every trial point, so special points are the
 exact method's, located as without the screen. Where the exact method fails its consistency
 check at an end, that counts as a failed check (a quiet run starts or doubles) and the cheap
-result decides the event and locates it; within a quiet run, events are decided and located
-by the cheap result without trying the exact method.
+result decides the event, at both ends, and locates it; within a quiet run, events are decided
+and located by the cheap result without trying the exact method.
 
 Where the exact method's results keep failing their consistency check they cannot check the
 cheap one: once at least ``retire`` of them have been computed on a branch and more have failed
@@ -143,6 +143,7 @@ class Screen:
         self._quiet_backoff = 1  # points without checks after inconsistent exact results
         self._quiet = 0
         self._drift = options.drift  # the drift that calls the next check
+        self._trials_exact = False  # see ends
 
     def _holds(self, exact: Any) -> bool:
         """Does an exact result hold its consistency check? One that fails starts a quiet run
@@ -159,6 +160,7 @@ class Screen:
         return False
 
     def __call__(self, cp: ContinuationPoint) -> Any:
+        self._trials_exact = False  # the last event's trials are over
         if self._skip > 0 and not self.retired:
             # the methods disagreed at the last checks: the exact method alone, the cheap one
             # tried again after 1, 2, 4, ... 16 points (where they disagree along a whole
@@ -233,6 +235,12 @@ class Screen:
         so started, take the cheap result without trying the exact method again."""
         if cp.data is not None and self._is_exact(cp.data):
             return cp.data
+        if self._trials_exact:  # a trial point of a change from the exact to the cheap method
+            self.exact_count += 1
+            exact = self._exact(cp)
+            if self._reliable(exact):
+                return exact
+            return cp.data if cp.data is not None else self._cheap(cp)
         quiet = self._quiet > 0 or self.retired
         cheap = cp.data
         if cheap is None and quiet:
@@ -247,3 +255,17 @@ class Screen:
         if cheap is None and not quiet:  # not tried yet (where it was, it could not stand in)
             cheap = self._cheap(cp)
         return exact if cheap is None else cheap
+
+    def ends(self, a: ContinuationPoint, b: ContinuationPoint) -> tuple[Any, Any]:
+        """The results that decide a sign change between a and b: :meth:`exact` at each. Where
+        the exact result holds its check at a but not at b (b starts a quiet run), the test
+        compares the exact method at a with the cheap one at b, and the change's trial points
+        try the exact method first, taking the cheap result only where the exact one fails its
+        check (not counted as checks). Otherwise the quiet run would locate a change of the
+        exact method's values on the cheap ones: on clutch_and_gear's branch 6 at Omega
+        0.67317, Hill gave |mu| 1.016 at a (shooting 1.011) and the orbit monodromy 0.998;
+        the cheap values at both ends hid the doubling, and the cheap ones at the trial
+        points located it at a, a sign change without a critical multiplier."""
+        data_a, data_b = self.exact(a), self.exact(b)
+        self._trials_exact = self._is_exact(data_a) and not self._is_exact(data_b)
+        return data_a, data_b

@@ -158,6 +158,34 @@ def test_an_event_is_decided_by_the_cheap_result_where_the_exact_one_fails_its_c
     assert s.exact(_cp(2)).method == "exact" and fake.calls == [0, 2]
 
 
+def test_a_change_from_an_exact_end_to_a_cheap_one_is_located_on_exact_trials():
+    """Where the exact result holds its check at the first end of a sign change but not at the
+    second (which starts a quiet run), the ends keep their own results and the trial points
+    try the exact method first, taking the cheap result only where it fails its check; those
+    trials are not counted as checks, and the next point ends it (the quiet run goes on)."""
+    cheap = [_result(0.99, "cheap"), _result(0.9, "cheap"), _result(0.95, "cheap"),
+             _result(0.93, "cheap"), _result(0.9, "cheap")]
+    exact = [_result(1.02, "exact"), _result(0.85, "exact", liouville=0.3),
+             _result(0.999, "exact"), _result(0.97, "exact", liouville=0.3),
+             _result(0.9, "exact")]
+    fake = _Fake(cheap, exact)
+    s = fake.screen()
+    a, b = _cp(0), _cp(1)
+    a.data, b.data = exact[0], cheap[1]
+    data_a, data_b = s.ends(a, b)
+    assert (data_a.max_abs, data_b.max_abs) == (1.02, 0.9)  # Hill at a, the cheap one at b
+    assert fake.calls == [1] and (s.consistent, s.unreliable) == (0, 1)
+    assert s.exact(_cp(2)).method == "exact"  # holds: the exact trial
+    assert s.exact(_cp(3)).method == "cheap"  # fails: the cheap one
+    assert fake.calls == [1, 2, 3] and (s.consistent, s.unreliable) == (0, 1)
+    assert s(_cp(4)).method == "cheap"  # a point of the quiet run
+    assert s.exact(_cp(4)).method == "cheap" and fake.calls == [1, 2, 3]
+    # both ends exact, or the first cheap: trials as before (here within the quiet run)
+    a.data, b.data = cheap[0], cheap[1]
+    assert [d.method for d in s.ends(a, b)] == ["cheap", "cheap"]
+    assert s.exact(_cp(2)).method == "cheap" and fake.calls == [1, 2, 3]
+
+
 def test_the_exact_method_is_retired_where_it_fails_its_check_more_often_than_not():
     """After ``retire`` exact results on a branch, more of them failing their consistency check
     than holding it, the exact method is not tried again on the branch: not at checks, not at
