@@ -792,8 +792,9 @@ class _Run:
                 # a switched branch is back on its parent where its odd harmonics pass through
                 # zero: beyond, the same orbits follow shifted by the parent's period (the
                 # pitchfork's other side), so consecutive odd parts turn anti-parallel. A fold
-                # located on the last segments is the pitchfork itself, where the parameter has
+                # located on the segment before is the pitchfork itself, where the parameter has
                 # its extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
+                # (the last segment's events are not located: the engine drops that point first)
                 last = len(pts) - 3
                 res.events = [e for e in res.events if e.index < last or e.name != FOLD]
                 a, b = float(pts[-2].y[-1]), float(cp.y[-1])

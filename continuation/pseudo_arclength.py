@@ -340,8 +340,11 @@ class PseudoArclength:
             each.
         events : test functions; each sign change between consecutive points is located and
             confirmed (:class:`Event`), in the order given.
-        stop : called with the result after each point and its events; a :class:`Stop` ends
-            the branch (status STOPPED).
+        stop : called with the result after each point, before the events of the segment to
+            it are located; a :class:`Stop` ends the branch (status STOPPED), after those
+            events, or without them where it drops the point (the segment leaves the branch:
+            on a period-doubled branch's return to its parent, Fig. 14's default curve located
+            two folds there that the stop then discarded, 93 of its 900 ms).
         callback : called with the result after each point (progress).
         """
         result = ContinuationResult()
@@ -355,6 +358,11 @@ class PseudoArclength:
             if len(points) > 2:
                 points[-3].jacobian = None  # only the last two are needed (memory on chains)
             values = [float(ev.test(cp)) for ev in events]
+            halt = stop(result) if stop is not None else None
+            if halt is not None and halt.drop:  # the segment leaves the branch: no events on it
+                points.pop()
+                result.status, result.message = STOPPED, halt.message
+                break
             if previous is not None and exact is not None and \
                     any(ev.uses_data and g_a * g_b < 0
                         for ev, g_a, g_b in zip(events, previous, values)):
@@ -371,10 +379,7 @@ class PseudoArclength:
                         self._event(result, ev, points[-2], cp, g_a, g_b,
                                     monitor if exact is None else exact)
             previous = values
-            halt = stop(result) if stop is not None else None
             if halt is not None:
-                if halt.drop:
-                    points.pop()
                 result.status, result.message = STOPPED, halt.message
                 break
             if callback is not None:

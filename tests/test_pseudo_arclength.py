@@ -259,7 +259,8 @@ def test_run_locates_folds_as_events_and_reports_a_result():
 
 def test_monitor_events_confirm_and_stop():
     """A user test function on monitored data (a crossing of a = 0), a confirm that drops
-    it, and a stop condition that ends the branch (status STOPPED, last point dropped)."""
+    it, and a stop condition that ends the branch (status STOPPED, last point dropped, and
+    then no event located on the segment to it)."""
     a0 = real_roots(0.5)[0]
     pb = problem(s_curve(), 0.5, 1.5)
     crossing = Event("a=0", lambda pt: pt.data, uses_data=True)
@@ -276,6 +277,16 @@ def test_monitor_events_confirm_and_stop():
                        if r.points[-1].y[0] > -0.5 else None)
     assert res.status == STOPPED and res.message == "past a = -0.5"
     assert all(p.y[0] <= -0.5 for p in res.points)
+    # an event on the segment to a dropped point is not located; on a kept one it is
+    for drop in (True, False):
+        def past_zero(r, drop=drop):
+            return Stop("past a = 0", drop=drop) if r.points[-1].y[0] > 0 else None
+
+        res = continuation(pb, np.array([a0, 0.5]), monitor=lambda pt: float(pt.y[0]),
+                           events=[crossing], stop=past_zero)
+        assert res.status == STOPPED and (res.points[-1].y[0] > 0) == (not drop)
+        assert len(res.events) == (0 if drop else 1)
+    assert abs(res.events[0].point.y[0]) < 1e-8
 
 
 def test_a_locator_that_rules_out_a_crossing_leaves_the_sign_change_unlocated():
