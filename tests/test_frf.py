@@ -241,11 +241,17 @@ def test_validate_reports_both_methods_where_hill_is_wrong():
 
 
 def test_case2_accuracy_away_from_critical_points(case2_validation):
-    """max/min/mean within 1e-4 of shooting at H = 12 for Omega >= 0.3, at the sampled points
-    whose largest multiplier is not within 0.02 of the unit circle (see the next test)."""
+    """max/min/mean within 1e-4 of shooting's on the period-1 branch and 2e-4 on the period-2
+    ones at H = 12 for Omega >= 0.3, at the sampled points whose largest multiplier is not
+    within 0.02 of the unit circle (see the next test). Shot at every such point of the curve
+    (validate_response on all of them, on 2969f46): at most 8.0e-5 on the period-1 branch
+    (227 points), 1.65e-4 on the first period-2 branch (Omega 0.40852, next to the doubling
+    at 0.40822 where it starts; 1.03e-4 at its last point, 0.463, next to the one where it
+    returns) and 2.0e-6 on the second; 1e-4 everywhere held only at the sample."""
     rows = [r for r in case2_validation if r.Omega >= 0.3 and not r.near_critical]
     assert len(rows) >= 8
-    errors = [(round(r.Omega, 5), r.q, r.error) for r in rows if r.error > 1e-4]
+    errors = [(round(r.Omega, 5), r.q, r.error) for r in rows
+              if r.error > (1e-4 if r.q == 1 else 2e-4)]
     assert not errors
 
 
