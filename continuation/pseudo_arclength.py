@@ -344,7 +344,7 @@ class PseudoArclength:
             it are located; a :class:`Stop` ends the branch (status STOPPED), after those
             events, or without them where it drops the point (the segment leaves the branch:
             on a period-doubled branch's return to its parent, Fig. 14's default curve located
-            two folds there that the stop then discarded, 93 of its 900 ms).
+            two folds there that the stop then discarded: 32 of its 125 event trials).
         callback : called with the result after each point (progress).
         """
         result = ContinuationResult()

@@ -47,8 +47,10 @@ the exact method at both (:meth:`Screen.ends`, which the continuation engine cal
 the change is located with the exact method at every trial point, so special points are the
 exact method's, located as without the screen. Where the exact method fails its consistency
 check at an end, that counts as a failed check (a quiet run starts or doubles) and the cheap
-result decides the event, at both ends, and locates it; within a quiet run, events are decided
-and located by the cheap result without trying the exact method.
+result stands at that end; the trial points then take the cheap result, unless the exact one
+held at the first end, where they try the exact method first (:meth:`Screen.ends`). Within a
+quiet run, events are decided and located by the cheap result without trying the exact
+method.
 
 Where the exact method's results keep failing their consistency check they cannot check the
 cheap one: once at least ``retire`` of them have been computed on a branch and more have failed
