@@ -73,6 +73,10 @@ STABILITY_METHODS = ("hill", "monodromy", "both")
 #: largest number of unknowns of a continued curve (the correctors factor a dense Jacobian)
 JACOBIAN_LIMIT = 2500
 
+#: a switched branch is back on its parent where the norm of its odd harmonics falls below
+#: this fraction of their largest on the branch (see _Run.trace's stop)
+VANISHED = 1e-5
+
 #: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
 HILL_LIMIT = 3000
 
@@ -783,15 +787,22 @@ class _Run:
         before = self.total
         z_first: list[np.ndarray] = []
         max_step = options.continuation.max_step
+        largest = [0.0]  # of the odd parts' norms on this branch so far
 
         def stop(res: ContinuationResult) -> Stop | None:
             pts = res.points
             cp = pts[-1]
-            if branch.parent is not None and len(pts) >= 2 and \
-                    _odd_part(cp.y, tr) @ _odd_part(pts[-2].y, tr) < 0:
+            odd = _odd_part(cp.y, tr) if branch.parent is not None else None
+            if odd is not None:
+                largest[0] = max(largest[0], float(np.linalg.norm(odd)))
+            if odd is not None and len(pts) >= 2 and \
+                    _back_on_parent(odd, _odd_part(pts[-2].y, tr), largest[0]):
                 # a switched branch is back on its parent where its odd harmonics pass through
                 # zero: beyond, the same orbits follow shifted by the parent's period (the
-                # pitchfork's other side), so consecutive odd parts turn anti-parallel. A fold
+                # pitchfork's other side), so consecutive odd parts turn anti-parallel; or, where
+                # the steps creep towards the pitchfork instead of crossing it, they vanish
+                # (clutch_and_gear's branch 2 with a curved predictor: halving at every step,
+                # 1.1e-5 to 1.2e-8 against 1e-2 on the branch, down to the smallest step). A fold
                 # located on the segment before is the pitchfork itself, where the parameter has
                 # its extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
                 # (the last segment's events are not located: the engine drops that point first)
@@ -906,6 +917,13 @@ def _odd_part(y: np.ndarray, tr: _Tracer) -> np.ndarray:
     k = np.arange(1, tr.settings.harmonics + 1)
     odd = np.flatnonzero(k % 2 == 1)
     return np.concatenate([A[:, 2 * odd + 1], A[:, 2 * odd + 2]], axis=1).ravel()
+
+
+def _back_on_parent(odd: np.ndarray, previous: np.ndarray, largest: float) -> bool:
+    """Is a switched branch back on its parent at a point with odd harmonics ``odd`` (after a
+    point with ``previous``; ``largest``: their largest norm on the branch)? Where they turned
+    anti-parallel (the steps crossed the pitchfork) or have vanished (they crept towards it)."""
+    return float(odd @ previous) < 0 or float(np.linalg.norm(odd)) <= VANISHED * largest
 
 
 def _already_reached(response: FrequencyResponse, parent: Branch, sp: SpecialPoint,

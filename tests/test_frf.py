@@ -142,6 +142,20 @@ def test_case2_period_one_branch(case2_curve):
         assert np.min(np.abs(sp.multipliers + 1.0)) < 1e-6
 
 
+def test_a_switched_branch_is_back_on_its_parent_where_its_odd_part_turns_or_vanishes():
+    """frf's stop on a period-doubled branch: back on the parent where consecutive odd parts
+    are anti-parallel (the steps crossed the pitchfork) or the odd part has vanished against
+    its largest on the branch (the steps crept towards it, halving, without turning:
+    clutch_and_gear's branch 2 with a curved predictor ran on to the smallest step); an odd
+    part that shrinks but keeps its direction and size is not."""
+    from clearance_hbm.frf import VANISHED, _back_on_parent
+    v = np.array([0.6, -0.8, 0.0])  # unit norm
+    assert _back_on_parent(-0.5 * v, v, 1.0)
+    assert not _back_on_parent(0.5 * v, v, 1.0)
+    assert _back_on_parent(0.1 * VANISHED * v, 0.2 * VANISHED * v, 1.0)
+    assert not _back_on_parent(10 * VANISHED * v, 20 * VANISHED * v, 1.0)
+
+
 def test_case2_doublings_are_switched(case2_curve):
     response, _ = case2_curve
     b0 = response.branches[0]
