@@ -147,6 +147,11 @@ class Screen:
         self._drift = options.drift  # the drift that calls the next check
         self._trials_exact = False  # see ends
 
+    def _cheap_at(self, cp: ContinuationPoint) -> Any:
+        """The cheap method at cp, counted (cheap_count)."""
+        self.cheap_count += 1
+        return self._cheap(cp)
+
     def _holds(self, exact: Any) -> bool:
         """Does an exact result hold its consistency check? One that fails starts a quiet run
         twice the last one and may retire the exact method (module docstring)."""
@@ -174,8 +179,7 @@ class Screen:
             if self._holds(exact):
                 return exact
             self._skip = 0
-        cheap = self._cheap(cp)
-        self.cheap_count += 1
+        cheap = self._cheap_at(cp)
         if cheap is not None and self._is_exact(cheap):
             # exact itself (the orbit monodromy of an orbit without contacts): nothing to
             # check; the next point that is not exact is checked as a first one
@@ -242,12 +246,11 @@ class Screen:
             exact = self._exact(cp)
             if self._reliable(exact):
                 return exact
-            return cp.data if cp.data is not None else self._cheap(cp)
+            return cp.data if cp.data is not None else self._cheap_at(cp)
         quiet = self._quiet > 0 or self.retired
         cheap = cp.data
         if cheap is None and quiet:
-            cheap = self._cheap(cp)
-            self.cheap_count += 1
+            cheap = self._cheap_at(cp)
         if quiet and cheap is not None:
             return cheap
         self.exact_count += 1
@@ -255,7 +258,7 @@ class Screen:
         if self._holds(exact):
             return exact
         if cheap is None and not quiet:  # not tried yet (where it was, it could not stand in)
-            cheap = self._cheap(cp)
+            cheap = self._cheap_at(cp)
         return exact if cheap is None else cheap
 
     def ends(self, a: ContinuationPoint, b: ContinuationPoint) -> tuple[Any, Any]:
