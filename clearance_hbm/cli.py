@@ -779,7 +779,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
 
 def run_validate(args: argparse.Namespace) -> int:
-    from clearance_hbm.results_io import load_response
+    from clearance_hbm.results_io import load_response, plain
     from clearance_hbm.validate import format_table, validate_response
 
     tol = check_positive("tol", args.tol)
@@ -787,7 +787,8 @@ def run_validate(args: argparse.Namespace) -> int:
     response = load_response(args.result_dir)
     rows = validate_response(response, per_branch=args.points)
     if args.json:
-        print(json.dumps([r.as_dict() for r in rows], indent=2))
+        # an infinite uncertainty (a tangential crossing) as "inf": JSON has no infinity
+        print(json.dumps(plain([r.as_dict() for r in rows], infinity_as_text=True), indent=2))
     else:
         print(format_table(rows, tol))
     return 0 if all(r.passes(tol) for r in rows) else 1

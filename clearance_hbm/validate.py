@@ -29,6 +29,9 @@ from .stability import hill_floquet
 #: |max multiplier| this close to 1 makes stability ill-conditioned: such points are reported
 #: but not counted when the two methods disagree
 NEAR_CRITICAL = 0.02
+#: the orbit monodromy's largest |mu| counts as resolved where its estimated uncertainty
+#: (formulation.monodromy) is at most this (the issue's check: agreement with shooting to 1e-3)
+RESOLVED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class ValidationRow:
     hill_liouville_error: float | None = None
     orbit_max_multiplier: float | None = None
     orbit_stable: bool | None = None
+    orbit_uncertainty: float | None = None  # its estimated error (formulation.monodromy)
 
     @property
     def error(self) -> float:
@@ -78,6 +82,13 @@ class ValidationRow:
             return None
         return stable == self.monodromy_stable
 
+    @property
+    def orbit_difference(self) -> float | None:
+        """|max |mu| of the orbit monodromy - shooting's|, None where either is missing."""
+        if self.orbit_max_multiplier is None or not self.converged:
+            return None
+        return abs(self.orbit_max_multiplier - self.monodromy_max_multiplier)
+
     def passes(self, tol: float) -> bool:
         """Converged, within ``tol``, and stability agrees. A point near critical (|mu| within
         NEAR_CRITICAL of 1) is not held to either: there the orbit's sensitivity to any error
@@ -88,7 +99,8 @@ class ValidationRow:
 
     def as_dict(self) -> dict:
         return {**asdict(self), "error": self.error, "stability_agrees": self.stability_agrees,
-                "hill_agrees": self.agrees("hill"), "orbit_agrees": self.agrees("orbit")}
+                "hill_agrees": self.agrees("hill"), "orbit_agrees": self.agrees("orbit"),
+                "orbit_difference": self.orbit_difference}
 
 
 def sample_points(response: FrequencyResponse, per_branch: int = 6) -> list[tuple[int, int]]:
@@ -162,11 +174,12 @@ def validate_response(response: FrequencyResponse, per_branch: int = 6,
 
 
 def _both_methods(sol: HBMSolution) -> tuple:
-    """(Hill's max |mu|, stable, Liouville error, the orbit monodromy's max |mu|, stable) at a
-    solution, None for a method that cannot be computed there (a Hill companion above the
-    frequency response's HILL_LIMIT, a linear algebra failure)."""
+    """(Hill's max |mu|, stable, Liouville error, the orbit monodromy's max |mu|, stable, its
+    estimated uncertainty) at a solution, None for a method that cannot be computed there (a
+    Hill companion above the frequency response's HILL_LIMIT, a linear algebra failure; the
+    uncertainty of a regularised law's quadrature)."""
     hill: tuple = (None, None, None)
-    orbit: tuple = (None, None)
+    orbit: tuple = (None, None, None)
     if 2 * sol.coefficients.size <= HILL_LIMIT:
         try:
             fl = hill_floquet(sol)
@@ -174,8 +187,8 @@ def _both_methods(sol: HBMSolution) -> tuple:
         except (InputError, MemoryError, np.linalg.LinAlgError, ValueError):
             pass
     try:
-        m = solution_monodromy(sol)
-        orbit = (m.max_abs, m.stable)
+        m = solution_monodromy(sol, uncertainty=True)
+        orbit = (m.max_abs, m.stable, None if np.isnan(m.uncertainty) else m.uncertainty)
     except (InputError, np.linalg.LinAlgError, ValueError):
         pass
     return (*hill, *orbit)
@@ -222,14 +235,36 @@ def format_table(rows: list[ValidationRow], tol: float) -> str:
                      f"{len(counted)}")
     bad = sum(r.hill_liouville_error is not None and r.hill_liouville_error > LIOUVILLE_TOL
               for r in rows)
-    lines.append("Both methods afresh (* = verdict differs from shooting's): "
+    lines.append("Both methods afresh (* = verdict differs from shooting's; ~ = the orbit's "
+                 f"estimated uncertainty above {RESOLVED:g}): "
                  + ", ".join(parts) + f" counted point(s); Hill's set misses Liouville's product "
                  f"by more than {LIOUVILLE_TOL:.0%} at {bad} point(s)")
+    lines.append(orbit_accuracy_line(rows))
     return "\n".join(lines)
+
+
+def orbit_accuracy_line(rows: list[ValidationRow], resolved: float = RESOLVED) -> str:
+    """How the orbit monodromy's largest |mu| compares with shooting's where its estimated
+    uncertainty says it is resolved to ``resolved``, and how often the estimate was exceeded."""
+    rated = [r for r in rows if r.orbit_difference is not None and
+             r.orbit_uncertainty is not None]
+    within = [r for r in rated if r.orbit_uncertainty <= resolved]
+    off = [r for r in within if r.orbit_difference > resolved]
+    # beyond what shooting itself resolves (a complex pair's |mu| of one DOF is Liouville's, an
+    # estimate at rounding level, and shooting's agrees to about 1e-11)
+    over = [r for r in rated if r.orbit_difference > r.orbit_uncertainty + 1e-8]
+    worst = max((r.orbit_difference for r in within), default=0.0)
+    return (f"The orbit monodromy's largest |mu| against shooting's: estimated to {resolved:g} "
+            f"or better at {len(within)} of {len(rated)} point(s), and off by more than "
+            f"{resolved:g} at {len(off)} of them (largest difference {worst:.2g}); the difference "
+            f"exceeded the estimate at {len(over)} point(s)")
 
 
 def _method(r: ValidationRow, method: str) -> str:
     value = r.hill_full_max_multiplier if method == "hill" else r.orbit_max_multiplier
     if value is None:
         return "-"
-    return f"{value:.4f}" + ("*" if r.agrees(method) is False else "")
+    # ~: the orbit's estimated uncertainty is above RESOLVED (its digits are not to be trusted)
+    rough = method == "orbit" and r.orbit_uncertainty is not None and \
+        r.orbit_uncertainty > RESOLVED
+    return f"{value:.4f}" + ("*" if r.agrees(method) is False else "") + ("~" if rough else "")

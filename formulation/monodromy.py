@@ -57,6 +57,29 @@ sees every excursion of the series. Near grazing the two can disagree about a sh
 excursion, and a grazing orbit is not differentiable in its initial state anyway (square-root
 sensitivity): there neither is to be trusted more than shooting with event location.
 
+Uncertainty of the largest |multiplier| (``uncertainty=True``). For the exact law Phi depends on
+the orbit only through its crossing times, so the truncation's whole effect on the multipliers
+is that of the crossings' displacements. Moving crossing t_i (between intervals with stages A_b
+before and A_a after) changes Phi at the rate dPhi/dt_i = L_i (A_b - A_a) R_i (R_i the product of
+the exponentials up to t_i, L_i of those after it), and a simple multiplier at the rate
+dmu/dt_i = w^H (dPhi/dt_i) v / (w^H v) (w, v its left and right eigenvectors). A crossing moves
+by dt_i = du / |u_e'(t_i)| when the coupling's series is off by du there; du is estimated from
+the series' tail: the third derivative of u_e jumps at every crossing, so its harmonics fall
+like k^-4 and those beyond H add up to about (H / 3) |X_H| (|X_H| the larger of the last two
+harmonics' amplitudes, as the last alone vanishes on orbits with half-wave symmetry). The
+uncertainty is sum_i |d|mu|/dt_i| dt_i: a first-order estimate, not a bound. A shallow
+crossing (small |u_e'|) or a nearly double largest multiplier (w^H v small) makes it large,
+which is where the orbit monodromy is not to be trusted to its digits. Against shooting (the
+largest |mu| of the true orbit) at 190 points where shooting converged (the samples of
+``validate`` on the default curves of Fig. 14 at H 12 and H 24, Case 2, two_dof.toml and
+clutch_and_gear.toml at H 12, and the 10-inertia chain at H 12, period-2 and period-4 branches
+included) the difference exceeded the estimate at 11 points, by at most 3.3 times (Fig. 14,
+Omega 0.50129, |mu| 1.004 on the second period-2 branch) and 3.1 times at the grazing point
+0.48929 next to it; at the 65 points where the estimate was at most 1e-3 the difference was at
+most 6.7e-4. On the chain at H 12 every orbit with contacts is estimated above 1e-3 (at Omega
+0.78095 the estimate is 1.2e-2, the difference 2.3e-2). :mod:`clearance_hbm.validate` reports
+both at every point it checks.
+
 Regularised law (``sharpness``: sgn ~ tanh, :mod:`formulation.clearance`). f_e' varies
 continuously, there are no intervals of constant A, and Phi' = A(t) Phi is integrated by the
 fourth-order Magnus method with two Gauss points (global error O(h^4); its order is tested by
@@ -80,6 +103,7 @@ from functools import lru_cache
 from typing import Iterator
 
 import numpy as np
+import scipy.linalg
 from scipy.linalg import expm, get_lapack_funcs
 from threadpoolctl import ThreadpoolController
 
@@ -142,7 +166,9 @@ class MonodromyResult:
     closer to a transition than the series' rounding (no interval added; module docstring).
     ``liouville_error`` is |log|det Phi| + tr(M^-1 C) T|. ``method`` is "piecewise-exact" (one
     exponential per interval) or "magnus4" (regularised law present); ``steps`` the number of
-    matrix exponentials multiplied.
+    matrix exponentials multiplied. ``uncertainty`` is the estimated error of the largest
+    |multiplier| against the true orbit's (module docstring), NaN where not asked for or not
+    computed (the Magnus quadrature).
     """
 
     multipliers: np.ndarray
@@ -155,6 +181,7 @@ class MonodromyResult:
     liouville_error: float
     method: str
     steps: int
+    uncertainty: float = math.nan
 
     @property
     def max_abs(self) -> float:
@@ -478,7 +505,7 @@ def _check_coefficients(model: Model, coefficients: np.ndarray) -> np.ndarray:
 
 
 def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subharmonic: int = 1,
-                    steps: int | None = None) -> MonodromyResult:
+                    steps: int | None = None, uncertainty: bool = False) -> MonodromyResult:
     """Monodromy matrix and Floquet multipliers of the HBM orbit ``coefficients`` (module
     docstring).
 
@@ -493,6 +520,8 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     steps : Magnus steps per response period when a regularised clearance is present (ignored
         otherwise). Default: enough for ``_MAGNUS_PER_TRANSITION`` steps across the tanh
         slope's transition at the orbit's fastest crossing, at least 16 (2H + 1).
+    uncertainty : also estimate the error of the largest |multiplier| (module docstring; about
+        as much again as the monodromy itself; exact clearances only, NaN otherwise).
 
     Returns
     -------
@@ -504,7 +533,7 @@ def orbit_monodromy(model: Model, omega: float, coefficients: np.ndarray, subhar
     if steps is not None:
         steps = check_int("steps", steps, 1)
     with nullcontext() if _HELD[0] else _one_blas_thread():
-        return _monodromy(_stages(model), omega, a, q, steps)
+        return _monodromy(_stages(model), omega, a, q, steps, bool(uncertainty))
 
 
 class OrbitMonodromy:
@@ -524,7 +553,7 @@ class OrbitMonodromy:
 
 
 def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
-               steps: int | None) -> MonodromyResult:
+               steps: int | None, uncertainty: bool = False) -> MonodromyResult:
     u = st.selectors @ a  # the couplings' series
     H = (a.shape[1] - 1) // 2
     period = q * 2.0 * np.pi / omega
@@ -550,7 +579,8 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     if not smooth:
         # constant A on each interval: its stage read off the series at the interval's middle
         # (robust to coincident or duplicated crossing times, which give empty intervals)
-        E = st.exponentials(st.slopes(u, left + 0.5 * width), width * dt_dtau)
+        slopes = st.slopes(u, left + 0.5 * width)
+        E = st.exponentials(slopes, width * dt_dtau)
         method = "piecewise-exact"
     else:
         if steps is None:
@@ -581,15 +611,62 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
     # Liouville's product of the multipliers themselves (what a selection would be judged by)
     with np.errstate(divide="ignore"):
         liouville = float(abs(np.add.reduce(np.log(size)) + st.damping_trace * period))
+    spread = math.nan
+    if uncertainty and method == "piecewise-exact":
+        spread = _uncertainty(st, u, omega / q, tau_x, owner_x, left, st.at(slopes), E, Phi)
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze * dt_dtau, period,
-                           liouville, method, int(E.shape[0]))
+                           liouville, method, int(E.shape[0]), spread)
 
 
-def solution_monodromy(solution, steps: int | None = None) -> MonodromyResult:
+def crossing_derivatives(A: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """dPhi/dt_j (J-1, n, n) of Phi = E[J-1] ... E[0] at each boundary j between interval j and
+    j + 1 (stages A (J, n, n), exponentials E = expm(A_j dt_j)): L (A_j - A_(j+1)) R with R =
+    E[j] ... E[0] and L = E[J-1] ... E[j+1] (module docstring)."""
+    J, n = E.shape[0], E.shape[1]
+    R = np.empty((J, n, n))
+    R[0] = E[0]
+    for j in range(1, J):
+        R[j] = E[j] @ R[j - 1]
+    L = np.empty((J, n, n))  # L[j] = E[J-1] ... E[j]
+    L[J - 1] = E[J - 1]
+    for j in range(J - 2, -1, -1):
+        L[j] = L[j + 1] @ E[j]
+    return L[1:] @ (A[:-1] - A[1:]) @ R[:-1]
+
+
+def _uncertainty(st: _Stages, u: np.ndarray, nu: float, tau_x: np.ndarray, owner: np.ndarray,
+                 left: np.ndarray, A: np.ndarray, E: np.ndarray, Phi: np.ndarray) -> float:
+    """sum_i |d|mu|/dt_i| dt_i over the crossings for the largest |mu| (module docstring); nu
+    the series' base frequency (d tau / dt)."""
+    if not tau_x.size:
+        return 0.0  # the linear system's orbit: Phi is exact
+    mu, W, V = scipy.linalg.eig(Phi, left=True, right=True)
+    k = int(np.argmax(np.abs(mu)))
+    w, v = W[:, k], V[:, k]
+    overlap = np.vdot(w, v)
+    if abs(overlap) <= _EPS * np.linalg.norm(w) * np.linalg.norm(v):
+        return math.inf  # a defective largest multiplier: no first-order rate
+    # each crossing's boundary among the kept intervals (coincident crossings share one)
+    boundary = np.searchsorted(left, tau_x, side="right") - 1
+    inner = boundary >= 1
+    dPhi = crossing_derivatives(A, E)
+    rate = np.einsum("i,jik,k->j", w.conj(), dPhi, v) / overlap
+    d_abs = np.abs((np.conj(mu[k]) * rate).real) / abs(mu[k])  # d|mu|/dt per boundary
+    H = (u.shape[1] - 1) // 2
+    amp = fourier.amplitudes(u)
+    tail = (H / 3.0) * amp[:, -2:].max(axis=1) if H > 1 else amp[:, -1]
+    speed = np.abs(fourier.series_at(u[owner] @ fourier.derivative(H).T, tau_x)) * nu
+    with np.errstate(divide="ignore"):
+        dt = tail[owner] / speed
+    return float(np.sum(d_abs[boundary[inner] - 1] * dt[inner]))
+
+
+def solution_monodromy(solution, steps: int | None = None, uncertainty: bool = False
+                       ) -> MonodromyResult:
     """:func:`orbit_monodromy` of an :class:`formulation.solution.HBMSolution`."""
     return orbit_monodromy(solution.model, solution.omega, solution.coefficients, solution.q,
-                           steps)
+                           steps, uncertainty)
 
 
-__all__ = ["MonodromyResult", "OrbitMonodromy", "one_blas_thread", "orbit_monodromy",
-           "series_roots", "solution_monodromy"]
+__all__ = ["MonodromyResult", "OrbitMonodromy", "crossing_derivatives", "one_blas_thread",
+           "orbit_monodromy", "series_roots", "solution_monodromy"]

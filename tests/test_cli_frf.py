@@ -67,10 +67,11 @@ def test_validate_prints_a_table(result_dir, capsys):
     assert code == 0, err
     lines = out.strip().splitlines()
     assert lines[0].split()[:3] == ["branch", "q", "Omega"]
-    body = [ln for ln in lines[2:-2]]
+    body = [ln for ln in lines[2:-3]]
     assert len(body) == 3 and all(ln.rstrip().endswith("ok") for ln in body)
-    assert lines[-2].startswith("3 point(s) checked, 0 failed")
-    assert lines[-1].startswith("Both methods afresh") and "verdict at 0 of 3" in lines[-1]
+    assert lines[-3].startswith("3 point(s) checked, 0 failed")
+    assert lines[-2].startswith("Both methods afresh") and "verdict at 0 of 3" in lines[-2]
+    assert lines[-1].startswith("The orbit monodromy's largest |mu| against shooting's")
 
 
 def test_validate_json(result_dir, capsys):

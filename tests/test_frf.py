@@ -233,6 +233,24 @@ def test_case2_stability_agrees_with_shooting(case2_validation):
     assert "disagrees with shooting's verdict at 0 of" in format_table(rows, 1e-4)
 
 
+def test_validate_reports_the_orbits_accuracy_where_its_estimate_says_resolved(
+        case2_validation):
+    """Where the orbit monodromy's estimated uncertainty (formulation.monodromy) is at most
+    1e-3, its largest |mu| is within 1e-3 of shooting's; the overhang point near Omega 0.24
+    (off by 1.4e-2 at H 12) is estimated above 1e-3 and marked; the table's last line says so."""
+    rows = case2_validation
+    resolved = [r for r in rows if r.orbit_uncertainty is not None and
+                r.orbit_uncertainty <= 1e-3]
+    assert len(resolved) >= 8
+    assert all(r.orbit_difference <= 1e-3 for r in resolved)
+    rough = [r for r in rows if r.orbit_uncertainty is not None and r.orbit_uncertainty > 1e-3]
+    assert any(abs(r.Omega - 0.2424) < 2e-3 and r.orbit_difference > 1e-3 for r in rough)
+    table = format_table(rows, 1e-4)
+    assert f"or better at {len(resolved)} of {len(rows)} point(s), and off by more than 0.001 " \
+           "at 0 of them" in table
+    assert sum("~  " in line for line in table.splitlines()) == len(rough)
+
+
 def test_validate_reports_both_methods_where_hill_is_wrong():
     """clutch_and_gear.toml at Omega 0.30819 (issue 12): shooting's largest |mu| is 1.024;
     Hill's full eigenproblem at H 12 says stable (0.032, its set off Liouville's product),

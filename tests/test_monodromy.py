@@ -5,6 +5,10 @@ Liouville's formula, shooting's monodromy from the variational equations on the 
 (simulation/shooting.py: sdof, the overhang of a resonance, a period-2 branch, alpha = 0,
 multi-DOF chains), and the convergence order of the Magnus integrator for the regularised law.
 
+The estimated uncertainty of the largest |mu| is checked by finite differences of the product
+of exponentials (its derivative in a crossing time) and against shooting (where it says the
+orbit is resolved to 1e-3, it is).
+
 Accuracy against shooting is the truncation of the HBM orbit (measured: the largest |mu|
 converges like H^-3, e.g. Case 2 at Omega 0.45: 7e-4, 7e-5, 1e-5 at H = 12, 24, 48), so those
 checks use H = 24 and N = 16 (2H + 1).
@@ -19,6 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings as hypothesis_settings, strategies as st
 from scipy.linalg import expm
 
 from benchmarks.bench_foundation import ten_dof_chain
@@ -33,8 +38,8 @@ from formulation.errors import InputError
 from formulation.excitation import Excitation
 from formulation.model_io import load_model
 from formulation.models import SdofModel
-from formulation.monodromy import (OrbitMonodromy, orbit_monodromy, series_roots,
-                                   solution_monodromy)
+from formulation.monodromy import (OrbitMonodromy, crossing_derivatives, orbit_monodromy,
+                                   series_roots, solution_monodromy)
 from formulation.residual import HBSettings
 from simulation.shooting import shoot
 
@@ -509,6 +514,85 @@ def test_one_sided_contact_agrees_with_shooting():
 # -- the regularised law --------------------------------------------------------------------------
 def smooth_case2(sharpness: float) -> SdofModel:
     return SdofModel.normalised(0.025, 0.25, 0.1745, 0.05, 0.03, sharpness=sharpness)
+
+
+@hypothesis_settings(max_examples=40, deadline=None)
+@given(st.integers(2, 6), st.integers(1, 3), st.integers(0, 10 ** 6))
+def test_crossing_derivatives_are_the_products_rate_in_each_crossing_time(J, n, seed):
+    """dPhi/dt_j of Phi = E[J-1] ... E[0], E_k = expm(A_k dt_k), moving boundary j (interval j
+    longer, j + 1 shorter) against central differences."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(J, 2 * n, 2 * n))
+    dt = rng.uniform(0.2, 1.0, J)
+
+    def product(widths):
+        E = np.array([expm(a * w) for a, w in zip(A, widths)])
+        P = np.eye(2 * n)
+        for e in E:
+            P = e @ P
+        return P, E
+
+    _, E = product(dt)
+    got = crossing_derivatives(A, E)
+    assert got.shape == (J - 1, 2 * n, 2 * n)
+    h = 1e-5
+    for j in range(J - 1):
+        step = np.zeros(J)
+        step[j], step[j + 1] = h, -h
+        fd = (product(dt + step)[0] - product(dt - step)[0]) / (2 * h)
+        assert np.abs(got[j] - fd).max() <= 1e-6 * max(1.0, np.abs(fd).max())
+
+
+def test_uncertainty_is_zero_without_contacts_and_nan_for_the_quadrature():
+    """An orbit without contacts is the linear system's (its monodromy exact); the regularised
+    law's quadrature has no crossing times to rate; without the request nothing is computed."""
+    model = get_case("case2")
+    coefficients = solve_point(model, 5.0, HBSettings(8, 170)).coefficients
+    lin = orbit_monodromy(model, 5.0, coefficients, uncertainty=True)
+    assert lin.crossings.size == 0 and lin.uncertainty == 0.0
+    assert math.isnan(orbit_monodromy(model, 5.0, coefficients).uncertainty)
+    smooth = replace(model, clearance=replace(model.clearance, sharpness=20.0))
+    sol = solve_point(smooth, 0.45, HBSettings(12, 256))
+    assert math.isnan(orbit_monodromy(smooth, 0.45, sol.coefficients,
+                                      uncertainty=True).uncertainty)
+
+
+def test_where_the_uncertainty_says_resolved_to_1e3_the_orbit_agrees_with_shooting():
+    """Case 2 at H 12. The main resonance's overhang (Omega 0.7-0.95: a saddle with a real
+    multiplier up to 1.8 between stable branches): wherever the estimate is at most 1e-3 the
+    orbit's largest |mu| is within 1e-3 of shooting's, at points where it depends on the
+    crossing times (a complex pair's |mu| of one DOF is Liouville's, whatever the crossings:
+    its estimate is at rounding level). The super-harmonic overhang near 0.24, where the HBM
+    orbit's |mu| is off by 6e-3 to 3e-2: estimated above 1e-3, and less at H 24 (the
+    truncation's H^-3)."""
+    model = get_case("case2")
+
+    def shot(p):
+        x0 = fourier.evaluate(p.coefficients, np.array([0.0]))[:, 0]
+        v0 = p.omega * fourier.evaluate(p.coefficients, np.array([0.0]), 1)[:, 0]
+        sh = shoot(model, p.omega, np.concatenate([x0, v0]))
+        assert sh.converged, sh.message
+        return sh.max_multiplier
+
+    main = frequency_response(model, 0.7, 0.95, HBSettings(12, 256),
+                              FRFOptions(stability=False, branch_switching=False))
+    rated = 0
+    for p in main.branches[0].points[::4]:
+        r = orbit_monodromy(model, p.omega, p.coefficients, uncertainty=True)
+        if 1e-9 < r.uncertainty <= 1e-3:
+            rated += 1
+            assert abs(r.max_abs - shot(p)) <= 1e-3, (p.omega, r.uncertainty)
+    assert rated >= 3
+    low = frequency_response(model, 0.2, 0.3, HBSettings(12, 256),
+                             FRFOptions(stability=False, branch_switching=False))
+    middle = [p for p in low.branches[0].points if 0.235 < p.omega < 0.245 and
+              orbit_monodromy(model, p.omega, p.coefficients).max_abs > 1.05]
+    assert middle
+    p = middle[len(middle) // 2]
+    r12 = orbit_monodromy(model, p.omega, p.coefficients, uncertainty=True)
+    assert abs(r12.max_abs - shot(p)) > 1e-3 and r12.uncertainty > 1e-3
+    r24 = solution_monodromy(refined(model, p), uncertainty=True)
+    assert r24.uncertainty < 0.25 * r12.uncertainty
 
 
 def test_magnus_is_fourth_order():
