@@ -78,7 +78,12 @@ Omega 0.50129, |mu| 1.004 on the second period-2 branch) and 3.1 times at the gr
 0.48929 next to it; at the 65 points where the estimate was at most 1e-3 the difference was at
 most 6.7e-4. On the chain at H 12 every orbit with contacts is estimated above 1e-3 (at Omega
 0.78095 the estimate is 1.2e-2, the difference 2.3e-2). :mod:`clearance_hbm.validate` reports
-both at every point it checks.
+both at every point it checks. It is a test of resolution rather than an error bar: the
+contributions are summed in absolute value, and at a shallow crossing the first-order
+displacement can exceed the interval it bounds, so it is mostly pessimistic. For the critical
+multiplier at the nine period doublings of Fig. 14, Case 2 and Fig. 12 (H 12) it was 0.4 to 25
+times shooting's distance from -1 at the located point; on clutch_and_gear.toml's curve it
+reached 10 where shooting's |mu| differed by 3e-2 (Omega 0.64142, a period-2 branch).
 
 Regularised law (``sharpness``: sgn ~ tanh, :mod:`formulation.clearance`). f_e' varies
 continuously, there are no intervals of constant A, and Phi' = A(t) Phi is integrated by the
