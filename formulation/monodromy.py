@@ -70,12 +70,12 @@ harmonics' amplitudes, as the last alone vanishes on orbits with half-wave symme
 uncertainty is sum_i |d|mu|/dt_i| dt_i: a first-order estimate, not a bound. A shallow
 crossing (small |u_e'|) or a nearly double largest multiplier (w^H v small) makes it large,
 which is where the orbit monodromy is not to be trusted to its digits. Against shooting (the
-largest |mu| of the true orbit) at 210 points where shooting converged (the samples of
-``validate`` on the default curves of Fig. 14 at H 12 and H 24, Case 2, two_dof.toml and
-clutch_and_gear.toml at H 12, and the 10-inertia chain at H 12 and H 24, period-2 and period-4
-branches included) the difference exceeded the estimate at 12 points, by at most 5.3 times; at
-69 of the 70 points where the estimate was at most 1e-3 the difference was at most 6.7e-4. The
-exception is the chain's fold at Omega 0.78095 at H 24 (estimate 7.6e-4, difference 4.0e-3;
+largest |mu| of the true orbit) at 350 points where shooting converged (the samples of
+``validate`` on the default curves of Fig. 14, two_dof.toml, clutch_and_gear.toml and the
+10-inertia chain at H 12 and H 24, and of Case 2 and Fig. 12 at H 12, period-2 and period-4
+branches included) the difference exceeded the estimate at 14 points, by at most 5.3 times; at
+117 of the 118 points where the estimate was at most 1e-3 the difference was at most 8.4e-4.
+The exception is the chain's fold at Omega 0.78095 at H 24 (estimate 7.6e-4, difference 4.0e-3;
 5.3 times): at a fold the orbit is not isolated, so a truncation error moves it by much more
 than its crossing times say. Next come Fig. 14's Omega 0.50129 (|mu| 1.004, second period-2
 branch; 3.3 times) and the grazing point 0.48929 beside it (3.1 times). On the chain at H 12
