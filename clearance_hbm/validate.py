@@ -8,7 +8,11 @@ curve stored (Hill's, or the orbit monodromy's where the stability screen let it
 stability methods are computed afresh at every checked point and reported against shooting:
 Hill's full eigenproblem (Eqs. 25-27, with its Liouville check) and the monodromy of the HBM
 orbit (:mod:`formulation.monodromy`). Pass or fail is the stored verdict's; the two methods'
-disagreements with shooting are counted beside it.
+disagreements with shooting are counted beside it. The orbit monodromy's estimate of its own
+error from the truncation (``uncertainty``, first order in the crossing times) says where its
+largest |mu| is resolved to RESOLVED, and the table's last line compares it with shooting's
+there (measured on 350 points of ten curves: within 8.4e-4 at 117 of the 118 points estimated
+to 1e-3 or better, the exception a fold point of the 10-inertia chain; formulation.monodromy).
 """
 
 from __future__ import annotations
