@@ -68,12 +68,8 @@ def harmonic_map(clearance: Clearance, H: int, N: int, jacobian: bool,
             else:
                 dg = ca.jacobian(g, u)
             outs, names = [g, dg], ["g", "dg_du"]
-        # common subexpressions merged (the two levels' kink terms share many): 530 against 428
-        # instructions for g alone, 1005 against 774 with its Jacobian at H 12 / N 256, and
-        # R and R with its Jacobian 8-9 % faster on Fig. 14's case, the same values to the bit
-        # (measured in one process, alternated)
         _MAPS[key] = ca.Function("harmonic_map", [u, alpha, bp, bm], outs,
-                                 ["u", "alpha", "b_plus", "b_minus"], names, {"cse": True})
+                                 ["u", "alpha", "b_plus", "b_minus"], names)
     return _MAPS[key]
 
 
