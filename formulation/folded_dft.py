@@ -70,6 +70,26 @@ def _matrix(rows: Rows, picks: list[int], N: int, count: int) -> np.ndarray:
                      np.sin(rows[j][0] * tau) for j in picks]).reshape(len(picks), count)
 
 
+_CONSTANTS: dict[tuple, tuple[ca.DM, ca.MX]] = {}
+
+
+def _constant(rows: Rows, picks: list[int], N: int, count: int, transpose: bool,
+              like: ca.MX | ca.DM) -> ca.MX | ca.DM:
+    """:func:`_matrix` (or its transpose) as one MX constant (a DM where ``like``, the operand,
+    is numeric), made once per process: every
+    series and sum of a harmonic map (x, x', x'', the force, the kink terms, the Gram sums) and
+    every map of the same H and N share it, instead of converting the same matrix to a DM for
+    each. Building Fig. 14's maps took 0.107 against 0.123 s at H 24 / N 512 and 0.067 against
+    0.073 s at H 12 / N 256 (min of 7 fresh processes each, alternated), with the same values to
+    the bit."""
+    key = (tuple(rows), tuple(picks), N, count, transpose)
+    if key not in _CONSTANTS:
+        m = _matrix(rows, picks, N, count)
+        dm = ca.DM(m.T if transpose else m)
+        _CONSTANTS[key] = (dm, ca.MX(dm))
+    return _CONSTANTS[key][1 if isinstance(like, ca.MX) else 0]
+
+
 def trig_sums(rows: Rows, N: int, V: ca.MX) -> ca.MX:
     """len(rows) x k: sum_i V[i, :] c(m tau_i) for every (m, kind) of ``rows`` (V is N x k)."""
     blocks, order = [], []
@@ -77,13 +97,13 @@ def trig_sums(rows: Rows, N: int, V: ca.MX) -> ca.MX:
     for L, picks in _levels(rows, N):
         if L % 2:  # folded as far as it goes: the remaining rows on all L samples
             if picks:
-                blocks.append(ca.mtimes(ca.DM(_matrix(rows, picks, N, L)), u))
+                blocks.append(ca.mtimes(_constant(rows, picks, N, L, False, u), u))
                 order += picks
             break
         half = L // 2
         lo, hi = u[:half, :], u[half:, :]
         if picks:
-            blocks.append(ca.mtimes(ca.DM(_matrix(rows, picks, N, half)), lo - hi))
+            blocks.append(ca.mtimes(_constant(rows, picks, N, half, False, u), lo - hi))
             order += picks
         u = lo + hi
     stacked = ca.vertcat(*blocks)
@@ -99,14 +119,14 @@ def trig_series(rows: Rows, N: int, A: ca.MX) -> ca.MX:
     z = None
     for L, picks in reversed(levels):
         if L % 2:
-            z = ca.mtimes(ca.DM(_matrix(rows, picks, N, L).T), A[picks, :]) if picks else \
+            z = ca.mtimes(_constant(rows, picks, N, L, True, A), A[picks, :]) if picks else \
                 ca.MX.zeros(L, A.shape[1])
             continue
         half = L // 2
         if z is None:  # N a power of two: the deepest level is a single sample
             z = ca.MX.zeros(half, A.shape[1])
         if picks:
-            y = ca.mtimes(ca.DM(_matrix(rows, picks, N, half).T), A[picks, :])
+            y = ca.mtimes(_constant(rows, picks, N, half, True, A), A[picks, :])
             z = ca.vertcat(z + y, z - y)
         else:
             z = ca.vertcat(z, z)
