@@ -76,12 +76,11 @@ _CONSTANTS: dict[tuple, tuple[ca.DM, ca.MX]] = {}
 def _constant(rows: Rows, picks: list[int], N: int, count: int, transpose: bool,
               like: ca.MX | ca.DM) -> ca.MX | ca.DM:
     """:func:`_matrix` (or its transpose) as one MX constant (a DM where ``like``, the operand,
-    is numeric), made once per process: every
-    series and sum of a harmonic map (x, x', x'', the force, the kink terms, the Gram sums) and
-    every map of the same H and N share it, instead of converting the same matrix to a DM for
-    each. Building Fig. 14's maps took 0.107 against 0.123 s at H 24 / N 512 and 0.067 against
-    0.073 s at H 12 / N 256 (min of 7 fresh processes each, alternated), with the same values to
-    the bit."""
+    is numeric), made once per process: every series and sum of a harmonic map (x, x', x'', the
+    force, the kink terms, the Gram sums) and every map of the same H and N share it, instead of
+    converting the same matrix to a DM for each. Building Fig. 14's maps took 0.110 against
+    0.124 s at H 24 / N 512 and 0.067 against 0.073 s at H 12 / N 256 (min of 7 fresh processes
+    each, alternated), with the same values to the bit."""
     key = (tuple(rows), tuple(picks), N, count, transpose)
     if key not in _CONSTANTS:
         m = _matrix(rows, picks, N, count)

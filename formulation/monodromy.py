@@ -80,13 +80,13 @@ The exception is the chain's fold at Omega 0.78095 at H 24 (estimate 7.6e-4, dif
 than its crossing times say. Next come Fig. 14's Omega 0.50129 (|mu| 1.004, second period-2
 branch; 3.3 times) and the grazing point 0.48929 beside it (3.1 times). On the chain at H 12
 every orbit with contacts is estimated above 1e-3 (at the same fold, 1.2e-2 against a
-difference of 2.3e-2). :mod:`clearance_hbm.validate` reports
-both at every point it checks. It is a test of resolution rather than an error bar: the
-contributions are summed in absolute value, and at a shallow crossing the first-order
-displacement can exceed the interval it bounds, so it is mostly pessimistic. For the critical
-multiplier at the nine period doublings of Fig. 14, Case 2 and Fig. 12 (H 12) it was 0.4 to 25
-times shooting's distance from -1 at the located point; on clutch_and_gear.toml's curve it
-reached 10 where shooting's |mu| differed by 3e-2 (Omega 0.64142, a period-2 branch).
+difference of 2.3e-2). :mod:`clearance_hbm.validate` reports both at every point it checks.
+It is a test of resolution rather than an error bar: the contributions are summed in absolute
+value, and at a shallow crossing the first-order displacement can exceed the interval it
+bounds, so it is mostly pessimistic. For the critical multiplier at the nine period doublings
+of Fig. 14, Case 2 and Fig. 12 (H 12) it was 0.4 to 25 times shooting's distance from -1 at the
+located point; on clutch_and_gear.toml's curve it reached 10 where shooting's |mu| differed by
+3e-2 (Omega 0.64142, a period-2 branch).
 
 Regularised law (``sharpness``: sgn ~ tanh, :mod:`formulation.clearance`). f_e' varies
 continuously, there are no intervals of constant A, and Phi' = A(t) Phi is integrated by the
@@ -111,8 +111,7 @@ from functools import lru_cache
 from typing import Iterator
 
 import numpy as np
-import scipy.linalg
-from scipy.linalg import expm, get_lapack_funcs
+from scipy.linalg import eig, expm, get_lapack_funcs
 from threadpoolctl import ThreadpoolController
 
 from . import fourier
@@ -621,7 +620,7 @@ def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,
         liouville = float(abs(np.add.reduce(np.log(size)) + st.damping_trace * period))
     spread = math.nan
     if uncertainty and method == "piecewise-exact":
-        spread = _uncertainty(st, u, omega / q, tau_x, owner_x, left, st.at(slopes), E, Phi)
+        spread = _uncertainty(u, omega / q, tau_x, owner_x, left, st.at(slopes), E, Phi)
     return MonodromyResult(mu, Phi, tau_x * dt_dtau, owner_x, side_x, graze * dt_dtau, period,
                            liouville, method, int(E.shape[0]), spread)
 
@@ -642,13 +641,13 @@ def crossing_derivatives(A: np.ndarray, E: np.ndarray) -> np.ndarray:
     return L[1:] @ (A[:-1] - A[1:]) @ R[:-1]
 
 
-def _uncertainty(st: _Stages, u: np.ndarray, nu: float, tau_x: np.ndarray, owner: np.ndarray,
+def _uncertainty(u: np.ndarray, nu: float, tau_x: np.ndarray, owner: np.ndarray,
                  left: np.ndarray, A: np.ndarray, E: np.ndarray, Phi: np.ndarray) -> float:
     """sum_i |d|mu|/dt_i| dt_i over the crossings for the largest |mu| (module docstring); nu
     the series' base frequency (d tau / dt)."""
     if not tau_x.size:
         return 0.0  # the linear system's orbit: Phi is exact
-    mu, W, V = scipy.linalg.eig(Phi, left=True, right=True)
+    mu, W, V = eig(Phi, left=True, right=True)
     k = int(np.argmax(np.abs(mu)))
     w, v = W[:, k], V[:, k]
     overlap = np.vdot(w, v)
