@@ -117,7 +117,9 @@ class FRFOptions:
         exponents followed from the previous point (:mod:`continuation.hill_tracking`: the
         same eigenvalues to rounding, about a quarter of the full eigenproblem's time at H 12),
         and for several DOF the orbit monodromy (where the orbit's contacts change it is
-        checked too), on branches whose Hill companion has at least ``SCREEN_FROM`` rows
+        checked too, and a drift or contact check passes without Hill where the orbit's own
+        error estimate puts its max |mu| farther from 1 than the screen's margin + 3 times
+        the estimate), on branches whose Hill companion has at least ``SCREEN_FROM`` rows
         (below, the full Hill costs no more). Verdicts and special points are Hill's where its
         set holds Liouville's product, the cheaper method's where it does not; on a branch
         where more of Hill's sets miss it than hold it, Hill is retired (continuation.screen)
@@ -271,17 +273,25 @@ class _Tracer:
 
     def orbit_floquet(self, y: np.ndarray) -> OrbitFloquet:
         """Multipliers of the monodromy of the HBM orbit at y (formulation.monodromy)."""
+        self.orbit_evaluations += 1
+        return OrbitFloquet.of(self._orbit_monodromy(y, False))
+
+    def orbit_uncertainty(self, y: np.ndarray) -> float:
+        """The estimated error of the orbit monodromy's largest |mu| at y (formulation.
+        monodromy; NaN for a regularised law). It costs about as much as the monodromy again
+        (computed with it), so the screen asks for it only where a check is due."""
+        return float(self._orbit_monodromy(y, True).uncertainty)
+
+    def _orbit_monodromy(self, y: np.ndarray, uncertainty: bool) -> MonodromyResult:
         w, _, mu = self.at(y)
         coeffs = y[:-1].reshape(self.ndof, self.settings.size)
         if mu is None:
             if self._orbit is None:
                 self._orbit = OrbitMonodromy(self.model)
-            m = self._orbit(w, coeffs, self.settings.subharmonic)
-        else:  # a parameter curve: the model changes along it
-            m = orbit_monodromy(self.lens.model_at(self.model, mu), w, coeffs,
-                                self.settings.subharmonic)
-        self.orbit_evaluations += 1
-        return OrbitFloquet.of(m)
+            return self._orbit(w, coeffs, self.settings.subharmonic, uncertainty)
+        # a parameter curve: the model changes along it
+        return orbit_monodromy(self.lens.model_at(self.model, mu), w, coeffs,
+                               self.settings.subharmonic, uncertainty=uncertainty)
 
     def monitors(self, retired: bool = False) -> tuple[Callable | None, Callable | None]:
         """(monitor, exact) of one branch for the engine: None, None without stability; the
@@ -299,7 +309,7 @@ class _Tracer:
                             lambda cp: self.hill_floquet(cp.y, cp.jacobian),
                             lambda data: data.method == "hill" or _linear(data), ScreenOptions(),
                             lambda data: data.crossings,
-                            _consistent, retired)
+                            _consistent, retired, lambda cp, _: self.orbit_uncertainty(cp.y))
             return screen, screen.exact
         return (lambda cp: self.floquet(cp.y, cp.jacobian)), None
 

@@ -42,6 +42,27 @@ transition crossings or tangencies, which is the linear system's, where the orbi
 monodromy are exact and Hill's selection adds nothing), it stands without a check and the next
 point where it is not is checked as a first one (on the 10-inertia chain at Omega 0.2 such a
 check was the curve's first Hill eigenproblem, and it counted towards Hill's consistent results).
+A cheap method may come with its own estimate of the error of its max |mu| (``error``; for the
+orbit monodromy, how far the truncation's displacement of the orbit's contact times moves it,
+:mod:`formulation.monodromy`). It costs about as much again as the cheap result, so it is asked
+for only where the exact method is about to run for a re-check (drift or signature): where the
+cheap max |mu| is farther from 1 than ``margin`` + 3 e (e the estimate), the cheap result
+passes the check itself and stands (counted in :attr:`Screen.vouched`), and d stays the
+difference last measured. The first check of a branch and every point next to 1 still take the
+exact method: d is a measured difference between the two methods, and next to a stability
+change the sign changes of the test functions are to be seen on the exact method's values
+(letting estimates pass checks there too, and decide sign changes where they were small at
+both ends, lost both Neimark-Sacker points of NLvib's example 03 at H 21 when the curve ran
+from 0.8 down to 0.5 rad/s: the two methods' changes lie apart). Where the estimate is large
+the exact method runs as before: on example 03 the orbit monodromy's verdict is wrong at 5 of
+37 points that shooting checked (Omega 0.48-0.52, shallow contacts of the stiff stop), and its
+estimate there is 0.29 to 1.4. Hill's full eigenproblems with and without the estimates, the
+same special points and the same verdict at every point where | |mu| - 1 | > 0.02 (1008 to
+1150 counted per curve): the 10-inertia chain at H 24 (Omega 0.2-1.0, no switching) 36
+against 67 (33.5 against 47.3 s, the faster of two runs each), clutch_and_gear.toml's default
+curve at H 24 230 against 485 (31.5 against 45.4 s of three) and at H 12 480 against 631
+(11.1 against 11.9 s), the chain's default at H 12 5 against 6.
+
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.ends`, which the continuation engine calls there) and
 the change is located with the exact method at every trial point, so special points are the
@@ -123,13 +144,18 @@ class Screen:
     can be exact too, where its method is: it then stands as the exact one); ``signature``
     (optional) reads the structure of a cheap result that must not change without a check;
     ``reliable`` is the exact result's consistency check; ``retired``: the exact method is
-    not to be tried on this branch (the cheap result everywhere, unless it returns None)."""
+    not to be tried on this branch (the cheap result everywhere, unless it returns None);
+    ``error(cp, cheap)`` (optional) is the cheap result's estimate of the error of its max |mu|
+    (module docstring; NaN: none)."""
 
     def __init__(self, cheap: Method, exact: Method, is_exact: Callable[[Any], bool],
                  options: ScreenOptions = ScreenOptions(),
                  signature: Callable[[Any], Hashable] | None = None,
-                 reliable: Callable[[Any], bool] | None = None, retired: bool = False) -> None:
+                 reliable: Callable[[Any], bool] | None = None, retired: bool = False,
+                 error: Callable[[ContinuationPoint, Any], float] | None = None) -> None:
         self._cheap, self._exact, self._is_exact = cheap, exact, is_exact
+        self._error = error
+        self.vouched = 0  # checks that the cheap result's own estimate passed
         self.options = options
         self._signature = signature or (lambda data: None)
         self._reliable = reliable or (lambda data: True)
@@ -151,6 +177,16 @@ class Screen:
         """The cheap method at cp, counted (cheap_count)."""
         self.cheap_count += 1
         return self._cheap(cp)
+
+    def _vouched(self, cp: ContinuationPoint, cheap: Any) -> bool:
+        """Does the cheap result's own error estimate e pass a check: is its max |mu| farther
+        from 1 than ``margin`` + 3 e (the rule for the last check's difference d)? False
+        without ``error``."""
+        if self._error is None or not abs(float(cheap.max_abs) - 1.0) > \
+                self.options.margin + 3.0 * float(self._error(cp, cheap)):
+            return False
+        self.vouched += 1
+        return True
 
     def _holds(self, exact: Any) -> bool:
         """Does an exact result hold its consistency check? One that fails starts a quiet run
@@ -214,6 +250,12 @@ class Screen:
                 "signature" if sig != sig0 else ""
             if not why:
                 return cheap
+        if why in ("drift", "signature") and self._vouched(cp, cheap):
+            # a re-check passed on the cheap result's own estimate; d stays the difference
+            # last measured (module docstring: not at a first check, not next to 1)
+            self._check = (top, self._check[1], sig)
+            self._drift = o.drift
+            return cheap
         self.reasons[why] = self.reasons.get(why, 0) + 1
         exact = self._exact(cp)
         self.exact_count += 1

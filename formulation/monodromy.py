@@ -553,10 +553,11 @@ class OrbitMonodromy:
     def __init__(self, model: Model) -> None:
         self._stages = _stages(model)
 
-    def __call__(self, omega: float, coefficients: np.ndarray, subharmonic: int = 1
-                 ) -> MonodromyResult:
+    def __call__(self, omega: float, coefficients: np.ndarray, subharmonic: int = 1,
+                 uncertainty: bool = False) -> MonodromyResult:
         with nullcontext() if _HELD[0] else _one_blas_thread():
-            return _monodromy(self._stages, float(omega), coefficients, int(subharmonic), None)
+            return _monodromy(self._stages, float(omega), coefficients, int(subharmonic), None,
+                              uncertainty)
 
 
 def _monodromy(st: _Stages, omega: float, a: np.ndarray, q: int,

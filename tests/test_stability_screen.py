@@ -34,11 +34,19 @@ class _Fake:
     def __init__(self, cheap, exact):
         self.cheap, self.exact, self.calls = cheap, exact, []
 
-    def screen(self, options=ScreenOptions(), retired=False, exact_methods=("exact",)):
+    def screen(self, options=ScreenOptions(), retired=False, exact_methods=("exact",),
+               errors=None):
+        self.asked = []  # the points whose cheap error estimate was asked for
+
+        def error(cp, data):
+            self.asked.append(int(cp.y[0]))
+            return errors[int(cp.y[0])]
+
         return Screen(lambda cp: self.cheap[int(cp.y[0])],
                       lambda cp: self.calls.append(int(cp.y[0])) or self.exact[int(cp.y[0])],
                       lambda d: d.method in exact_methods, options, lambda d: d.crossings,
-                      lambda d: d.liouville_error <= 0.01, retired=retired)
+                      lambda d: d.liouville_error <= 0.01, retired=retired,
+                      error=None if errors is None else error)
 
 
 def _cp(i: int) -> ContinuationPoint:
@@ -58,6 +66,28 @@ def test_screen_runs_the_exact_method_only_where_it_must():
     assert got == ["exact", "cheap", "exact", "cheap", "exact", "exact", "cheap"]
     assert s.reasons == {"first": 1, "near 1": 1, "drift": 1, "signature": 1}
     assert (s.cheap_count, s.exact_count) == (7, 4)
+
+
+def test_a_re_check_that_the_cheap_results_own_estimate_passes_needs_no_exact_method():
+    """Where a drift or signature check is due, the cheap result's error estimate e is asked
+    for (only there) and passes the check where max |mu| is farther from 1 than margin + 3 e:
+    the drift to 0.7 (e 1e-3) and the contacts' change at point 5 (e 1e-4); the first check,
+    the point next to 1 (0.992: e not asked) and the contacts' change where e is too large for
+    the distance (0.2 at 0.7) take the exact method."""
+    cheap = [_result(0.5, "cheap"), _result(0.51, "cheap"), _result(0.7, "cheap"),
+             _result(0.7, "cheap", crossings=4), _result(0.992, "cheap", crossings=4),
+             _result(0.7, "cheap", crossings=6)]
+    exact = [_result(c.max_abs + 1e-3, "exact", c.crossings) for c in cheap]
+    fake = _Fake(cheap, exact)
+    s = fake.screen(errors=[1e-4, 1e-4, 1e-3, 0.2, 1e-4, 1e-4])
+    got = [s(_cp(i)).method for i in range(len(cheap))]
+    assert got == ["exact", "cheap", "cheap", "exact", "exact", "cheap"]
+    assert fake.calls == [0, 3, 4] and fake.asked == [2, 3, 5]
+    assert s.vouched == 2 and s.reasons == {"first": 1, "signature": 1, "near 1": 1}
+    # without estimates every due check takes the exact method
+    fake = _Fake(cheap, exact)
+    s = fake.screen()
+    assert [s(_cp(i)).method for i in range(len(cheap))] == ["exact", "cheap"] + ["exact"] * 4
 
 
 def test_drift_checks_spread_out_while_the_cheap_method_is_the_exact_one():
@@ -437,3 +467,68 @@ def test_only_an_exact_law_without_contacts_is_taken_as_exact():
         m = frf.orbit_monodromy(model, w, sol.coefficients)
         got.append((m.crossings.size, m.method, frf._linear(frf.OrbitFloquet.of(m))))
     assert got == [(0, "piecewise-exact", True), (0, "magnus4", False)]
+
+
+def _passed_checks(monkeypatch) -> list[float]:
+    """The continued values (y[-1]) where the cheap result's own estimate passed a check."""
+    import clearance_hbm.frf as frf
+
+    passed = []
+    vouched = frf.Screen._vouched
+
+    def record(self, cp, cheap):
+        ok = vouched(self, cp, cheap)
+        if ok:
+            passed.append(float(cp.y[-1]))
+        return ok
+
+    monkeypatch.setattr(frf.Screen, "_vouched", record)
+    return passed
+
+
+def test_where_the_orbits_own_estimate_passes_a_check_the_verdict_is_shootings(monkeypatch):
+    """clutch_and_gear.toml (three clearances' worth of contacts, H 12), Omega 0.55-0.75:
+    where the orbit monodromy's estimate passed a drift or contact check instead of Hill's
+    full eigenproblem (stable and unstable points, |mu| 0.6 to 3.4 on this stretch), the
+    stored verdict is shooting's at every sampled point."""
+    from clearance_hbm.validate import validate_response
+
+    passed = _passed_checks(monkeypatch)
+    model = load_model(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
+        __file__))), "clearance_hbm", "examples", "clutch_and_gear.toml"))
+    w = model.reference_frequency()
+    r = frequency_response(model, 0.55 * w, 0.75 * w, HBSettings(12, 256),
+                           FRFOptions(branch_switching=False))
+    b = r.branches[0]
+    assert len(passed) >= 20
+    at = sorted({int(np.argmin(np.abs(b.omega - x))) for x in passed})
+    picks = at[::max(1, len(at) // 8)]
+    rows = validate_response(r, points=[(0, i) for i in picks])
+    counted = [x for x in rows if x.converged and not x.near_critical]
+    assert len(counted) >= 6 and {x.monodromy_stable for x in counted} == {True, False}
+    assert all(x.stability_agrees for x in counted), [
+        (x.Omega, x.hill_max_multiplier, x.monodromy_max_multiplier) for x in counted]
+
+
+def test_estimates_leave_the_checks_next_to_1_and_at_shallow_contacts_to_hill():
+    """NLvib's example 03 at H 21 (a stiff one-sided stop), 0.8 down to 0.5 rad/s: both
+    Neimark-Sacker points are found (letting the orbit's estimate pass checks next to 1 and
+    decide sign changes lost both: the two methods' changes lie apart), and over Omega
+    0.48-0.52, where the orbit monodromy's own verdict is wrong (shallow contacts), the
+    stored verdict is shooting's."""
+    from clearance_hbm.validate import validate_response
+    from studies.nlvib_examples import EXAMPLE
+
+    model = load_model(EXAMPLE)
+    w = model.reference_frequency()
+    r = frequency_response(model, 0.8, 0.5, HBSettings(21, 1024),
+                           FRFOptions(branch_switching=False))
+    b = r.branches[0]
+    ns = sorted(s.omega for s in r.special_points if s.kind == "neimark_sacker")
+    assert len(ns) == 2 and abs(ns[0] - 0.5819) < 1e-3 and 0.616 < ns[1] < 0.622
+    shallow = [i for i in range(len(b)) if 0.48 < b.omega[i] / w < 0.52]
+    rows = validate_response(r, points=[(0, i) for i in shallow[::max(1, len(shallow) // 4)]])
+    counted = [x for x in rows if x.converged and not x.near_critical]
+    assert len(counted) >= 3 and all(x.stability_agrees for x in counted)
+    # the orbit monodromy alone is wrong there: what the screen must not let stand
+    assert any(x.orbit_stable != x.monodromy_stable for x in counted)
