@@ -119,7 +119,8 @@ class FRFOptions:
         and for several DOF the orbit monodromy (where the orbit's contacts change it is
         checked too, and a drift or contact check passes without Hill where the orbit's own
         error estimate puts its max |mu| farther from 1 than the screen's margin + 3 times
-        the estimate), on branches whose Hill companion has at least ``SCREEN_FROM`` rows
+        the estimate; where Hill runs, its last set is followed when near, ``hill_near``), on
+        branches whose Hill companion has at least ``SCREEN_FROM`` rows
         (below, the full Hill costs no more). Verdicts and special points are Hill's where its
         set holds Liouville's product, the cheaper method's where it does not; on a branch
         where more of Hill's sets miss it than hold it, Hill is retired (continuation.screen)
@@ -234,6 +235,8 @@ class _Tracer:
         self.tracked_evaluations = 0
         self.disagreements: list[float] = []
         self._hill_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_hill: tuple[np.ndarray, FloquetResult] | None = None  # (y, set): hill_near
+        self._last_full_top = float("nan")  # max |mu| of hill_near's last full eigenproblem
 
     def at(self, y: np.ndarray) -> tuple[float, np.ndarray, float | None]:
         """(w, p, parameter or None) of an unknown vector."""
@@ -306,8 +309,8 @@ class _Tracer:
         if o.stability_method == "hill" and o.stability_screen and \
                 2 * self.hb.nvar >= SCREEN_FROM:
             screen = Screen(lambda cp: self.orbit_floquet(cp.y),
-                            lambda cp: self.hill_floquet(cp.y, cp.jacobian),
-                            lambda data: data.method == "hill" or _linear(data), ScreenOptions(),
+                            self.hill_near, lambda data: data.method == "hill" or _linear(data),
+                            ScreenOptions(),
                             lambda data: data.crossings,
                             _consistent, retired, lambda cp, _: self.orbit_uncertainty(cp.y))
             return screen, screen.exact
@@ -333,6 +336,42 @@ class _Tracer:
         D0, D1, D2, nu, trace = self.hill_matrices(y, jacobian)
         self.hill_evaluations += 1
         return floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, trace)
+
+    def hill_near(self, cp: ContinuationPoint) -> FloquetResult:
+        """Hill's multipliers at cp for the screen of several DOF: the last Hill set followed
+        to cp (continuation.hill_tracking) where it was computed within two of the largest
+        steps (consecutive points next to |mu| = 1, an event's trial points), else, or where
+        following fails, the full eigenproblem. A followed set holds Hill's own eigenvalues of
+        the families the full selection took at the last point, checked by the tracker as on
+        one DOF (centring, the lines of real multipliers, Liouville's product), so it stands
+        as Hill's; its multipliers are those of the copies it followed, which the full
+        selection may take one harmonic over (the same multiplier but for the truncation: on
+        clutch_and_gear.toml at H 12, Omega 0.30809, 0.913 against 0.903). Where the
+        10-inertia chain at H 24 ran its full 882-row eigenproblems next to a fold (Omega
+        0.8475-0.8486, every point in turn), following took 0.26 s against 0.59 s and held at
+        37 of 39 points, with the same max |mu| to 1e-9."""
+        D0, D1, D2, nu, trace = self.hill_matrices(cp.y, cp.jacobian)
+        self.hill_evaluations += 1
+        last = self._last_hill
+        if last is not None and last[0].shape == cp.y.shape and \
+                np.linalg.norm((cp.y - last[0]) / self.problem.scale) <= \
+                2.0 * self.options.continuation.max_step:
+            fl = track(D0, D1, D2, self.ndof, self.settings.harmonics, nu, last[1], trace)
+            full = self._last_full_top
+            # the full selection may take other families than the followed ones (on NLvib's
+            # example 03 at H 21, Omega 0.517-0.519, followed sets reached |mu| 2.2 where the
+            # full one's was 0.83): it runs again where the followed max |mu| has moved by the
+            # screen's drift since the last full one, where the verdict would change, and where
+            # Liouville's product is missed
+            if fl is not None and _consistent(fl) and fl.stable == (full < 1.0) and \
+                    abs(fl.max_abs - full) <= ScreenOptions().drift:
+                fl = replace(fl, method="hill")
+                self._last_hill = (cp.y.copy(), fl)
+                return fl
+        fl = floquet(D0, D1, D2, self.ndof, self.settings.harmonics, nu, trace)
+        self._last_hill = (cp.y.copy(), fl)
+        self._last_full_top = fl.max_abs
+        return fl
 
     def _tracking_screen(self, retired: bool = False) -> Screen:
         """Hill's exponents followed from point to point (continuation.hill_tracking), the

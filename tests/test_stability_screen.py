@@ -511,24 +511,30 @@ def test_where_the_orbits_own_estimate_passes_a_check_the_verdict_is_shootings(m
 
 
 def test_estimates_leave_the_checks_next_to_1_and_at_shallow_contacts_to_hill():
-    """NLvib's example 03 at H 21 (a stiff one-sided stop), 0.8 down to 0.5 rad/s: both
-    Neimark-Sacker points are found (letting the orbit's estimate pass checks next to 1 and
-    decide sign changes lost both: the two methods' changes lie apart), and over Omega
-    0.48-0.52, where the orbit monodromy's own verdict is wrong (shallow contacts), the
-    stored verdict is shooting's."""
+    """NLvib's example 03 at H 21 (a stiff one-sided stop), Omega 0.56712 down to 0.35445
+    (0.8 to 0.5 rad/s): both Neimark-Sacker points are found (letting the orbit's estimate
+    pass checks next to 1 and decide sign changes lost both: the two methods' changes lie
+    apart), and over Omega 0.48-0.52, where the orbit monodromy's own verdict is wrong
+    (shallow contacts), the stored verdict is shooting's: Hill's, followed from point to
+    point there (frf._Tracer.hill_near), where following alone took other families than the
+    full selection at 0.5166-0.5188 (|mu| 2.2 against 0.83) and the screen let the orbit's
+    wrong verdict stand after a followed set missed Liouville's product."""
     from clearance_hbm.validate import validate_response
     from studies.nlvib_examples import EXAMPLE
 
     model = load_model(EXAMPLE)
     w = model.reference_frequency()
-    r = frequency_response(model, 0.8, 0.5, HBSettings(21, 1024),
+    r = frequency_response(model, 0.56712 * w, 0.35445 * w, HBSettings(21, 1024),
                            FRFOptions(branch_switching=False))
     b = r.branches[0]
     ns = sorted(s.omega for s in r.special_points if s.kind == "neimark_sacker")
     assert len(ns) == 2 and abs(ns[0] - 0.5819) < 1e-3 and 0.616 < ns[1] < 0.622
     shallow = [i for i in range(len(b)) if 0.48 < b.omega[i] / w < 0.52]
-    rows = validate_response(r, points=[(0, i) for i in shallow[::max(1, len(shallow) // 4)]])
+    followed = [i for i in shallow if 0.5166 < b.omega[i] / w < 0.5188]
+    picks = sorted(set(shallow[::max(1, len(shallow) // 4)] + followed[::4]))
+    rows = validate_response(r, points=[(0, i) for i in picks])
     counted = [x for x in rows if x.converged and not x.near_critical]
     assert len(counted) >= 3 and all(x.stability_agrees for x in counted)
     # the orbit monodromy alone is wrong there: what the screen must not let stand
     assert any(x.orbit_stable != x.monodromy_stable for x in counted)
+
