@@ -358,11 +358,13 @@ class _Tracer:
                 2.0 * self.options.continuation.max_step:
             fl = track(D0, D1, D2, self.ndof, self.settings.harmonics, nu, last[1], trace)
             full = self._last_full_top
-            # the full selection may take other families than the followed ones (on NLvib's
-            # example 03 at H 21, Omega 0.517-0.519, followed sets reached |mu| 2.2 where the
-            # full one's was 0.83): it runs again where the followed max |mu| has moved by the
-            # screen's drift since the last full one, where the verdict would change, and where
-            # Liouville's product is missed
+            # the full eigenproblem again where the followed set misses Liouville's product
+            # (the screen would take that for Hill failing and let the cheap result stand: on
+            # NLvib's example 03 at H 21, Omega 0.51876, a followed set with the full one's
+            # max |mu| 0.828 missed it by 1.1 % where the full one held it to 0.24 %, and the
+            # orbit monodromy's wrong |mu| 2.2 stood over the next 12 points), where the verdict
+            # would change, and where max |mu| has moved by the screen's drift since the last
+            # full one (the full selection may have taken other families by then)
             if fl is not None and _consistent(fl) and fl.stable == (full < 1.0) and \
                     abs(fl.max_abs - full) <= ScreenOptions().drift:
                 fl = replace(fl, method="hill")

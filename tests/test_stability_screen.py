@@ -516,9 +516,9 @@ def test_estimates_leave_the_checks_next_to_1_and_at_shallow_contacts_to_hill():
     pass checks next to 1 and decide sign changes lost both: the two methods' changes lie
     apart), and over Omega 0.48-0.52, where the orbit monodromy's own verdict is wrong
     (shallow contacts), the stored verdict is shooting's: Hill's, followed from point to
-    point there (frf._Tracer.hill_near), where following alone took other families than the
-    full selection at 0.5166-0.5188 (|mu| 2.2 against 0.83) and the screen let the orbit's
-    wrong verdict stand after a followed set missed Liouville's product."""
+    point there (frf._Tracer.hill_near). Without the full eigenproblem where a followed set
+    misses Liouville's product, one did at 0.51876 (1.1 %, the full one 0.24 %), the screen
+    took it for Hill failing, and the orbit's wrong |mu| 2.2 stood over 0.5161-0.5188."""
     from clearance_hbm.validate import validate_response
     from studies.nlvib_examples import EXAMPLE
 
