@@ -268,12 +268,17 @@ def chord_newton(residual: Callable[[np.ndarray], np.ndarray],
     :func:`newton`'s has; and where a step cut the residual by less than CHORD_CONTRACTION, or
     the prediction failed, the iteration goes on from that Jacobian (a Newton step, and chord
     steps on its factors after it). Converged when ||r[:norm_rows]||_inf <= tol, as
-    :func:`newton`; at most ``max_iter`` steps."""
+    :func:`newton`; at most ``max_iter`` steps. Failed ("diverging") where a Newton step ends
+    with a residual above the one the iteration started from: Newton is not converging from
+    this start, and a continuation step shortened costs less than the wandering (on
+    clutch_and_gear.toml's default curve at H 12, 41 correctors that failed after 11 to 16
+    Jacobians each, where 6 of 1514 that converged had risen so, measured)."""
     measure = _max_norm(norm_rows)
     x = np.array(x0, dtype=float)
     r, J = residual(x), None
-    norm = measure(r)
+    norm = start = measure(r)
     rate = 1.0
+    newton_step = False  # the next step is taken on a Jacobian of its own iterate
     for k in range(max_iter + 1):
         checkpoint()
         if not np.isfinite(norm):
@@ -294,13 +299,16 @@ def chord_newton(residual: Callable[[np.ndarray], np.ndarray],
         rate, norm = new / norm, new
         if new <= tol or not np.isfinite(new):
             continue
+        if newton_step and new > start:
+            return NewtonIterate(x, False, k + 1, norm, J, "diverging")
+        newton_step = False
         if J is None and rate > CHORD_CONTRACTION:
             r, J = fun(x)
         if J is not None:
             fresh = Factors.of(J)
             if fresh is None:
                 return NewtonIterate(x, False, k + 1, norm, J, "singular Jacobian")
-            factors, J, rate = fresh, None, 1.0
+            factors, J, rate, newton_step = fresh, None, 1.0, True
     return NewtonIterate(x, False, max_iter, norm, J, "maximum iterations reached")
 
 

@@ -12,7 +12,19 @@ Predictor: the unit tangent, the null vector of the augmented Jacobian J_z = dR/
 (Eq. 24), oriented to keep the direction of the previous one, so the path turns at folds
 without any special treatment. At the start it comes from a QR factorisation of J_z'; along the
 branch from the bordered system [J_z; t_prev] t = [0; 1], the same null vector at the cost of one
-LU (QR again if that system is singular). Corrector: Newton on the bordered system
+LU (QR again if that system is singular). From the second step of a branch on, the prediction
+is the cubic through the last two points with their tangents (Hermite, :func:`_hermite`),
+extrapolated by the step and put back on the hyperplane a step h along the tangent: its error
+is third order in h where the tangent's line's is second, so the corrector needs fewer chord
+steps (measured, against the line: Fig. 14's curve without stability 1508 evaluations of R
+alone and 385 with the Jacobian for 236 points against 1929 and 369 for 249; the 10-inertia
+chain's 4073 and 1153 against 5104 and 1132). Across a corner of the path (below) the cubic
+means nothing: where it strays from the line by more than a quarter of the step, and at the
+retry after a step it predicted failed its corrector or moved too far (a turn of the tangent is
+the path's, not the prediction's), the line predicts alone. An event's trial points between two
+points start from the cubic through both, an interpolation. (An earlier try of the second-order
+term alone was reverted unexplained in 6bbb3d2; where it differs from this one's results, on
+the 10-inertia chain's period-2 branch, see frf's VERTEX.) Corrector: Newton on the bordered system
 [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent), which
 passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose corrector of the former
 homotopy follower did the same job; on the homotopy of every test case this one needs no more
@@ -202,10 +214,20 @@ class PseudoArclength:
         count = 1
         yield ContinuationPoint(y0.copy(), t.copy(), 0, norm0, s, Jz0 / self.scale)
         h = o.step if step is None else float(step)
+        behind: tuple[np.ndarray, np.ndarray, float] | None = None  # the last point, its chord
+        cubic = True  # this step's next try may use the cubic (not after one it failed)
         box = {j: (lo / self.scale[j], hi / self.scale[j]) for j, (lo, hi) in pb.bounds.items()}
         while count < o.max_points:
             checkpoint()
             pred = z + h * t
+            predicted = False
+            if behind is not None and cubic:
+                z_b, t_b, a = behind
+                guess = _hermite(z_b, t_b, z, t, a, a + h)
+                # the hyperplane stays through z + h t, normal to t: the step is still h
+                guess += (h - float(t @ (guess - z))) * t
+                if float(np.linalg.norm(guess - pred)) <= 0.25 * h:
+                    pred, predicted = guess, True
             solver = None if chord is None or pb.residual is None else chord.normal(t)
             trial = self.correct(pred, t, solver)
             reason = ""
@@ -220,6 +242,9 @@ class PseudoArclength:
                     reason = f"tangent turned {angle:.3g} rad"
                 elif moved > o.max_displacement:
                     reason = f"corrector moved {moved:.3g} steps"
+            if reason and predicted and not reason.startswith("tangent"):
+                cubic = False  # the cubic's fault, perhaps (not the turn): the tangent, same h
+                continue
             if reason:
                 if h <= o.min_step:
                     self.status = MIN_STEP
@@ -249,7 +274,9 @@ class PseudoArclength:
                     return
                 h = max(o.min_step, 0.5 * h)
                 continue
-            s += float(np.linalg.norm(z_new - z))
+            a = float(np.linalg.norm(z_new - z))
+            s += a
+            behind, cubic = (z, t, a), True
             z, t, chord = z_new, t_new, chord_new
             count += 1
             yield ContinuationPoint(z * self.scale, t.copy(), k, norm, s, Jz / self.scale)
@@ -281,7 +308,8 @@ class PseudoArclength:
         h_b = float(a.tangent @ ((b.y - a.y) / self.scale))
         if not h_b > 0 or not g_a * g_b < 0:
             return None
-        za = a.y / self.scale
+        za, zb = a.y / self.scale, b.y / self.scale
+        span = float(np.linalg.norm(zb - za))
         # the chord matrix is an LU more: only where chord steps will use it
         chord = None if a.jacobian is None or self.problem.residual is None else \
             _Bordered.of(a.jacobian * self.scale, a.tangent)
@@ -293,7 +321,10 @@ class PseudoArclength:
         def g(h: float) -> float:
             if h in values:
                 return values[h]
-            trial = self.correct(za + h * a.tangent, a.tangent, chord)
+            # the cubic through both ends, moved onto the hyperplane h along a's tangent
+            pred = _hermite(za, a.tangent, zb, b.tangent, span, h * span / h_b)
+            pred += (h - float(a.tangent @ (pred - za))) * a.tangent
+            trial = self.correct(pred, a.tangent, chord)
             if trial is None:
                 raise _TrialFailed
             z, k, norm, Jz = trial
@@ -469,6 +500,16 @@ class _Bordered:
 class _TrialFailed(Exception):
     """A trial point of :meth:`PseudoArclength.locate` whose corrector did not converge, or
     at which the test is seen to jump."""
+
+
+def _hermite(z0: np.ndarray, t0: np.ndarray, z1: np.ndarray, t1: np.ndarray, span: float,
+             s: float) -> np.ndarray:
+    """The cubic through z0 (at arc length 0) and z1 (at ``span``) with the unit tangents t0
+    and t1 there, at arc length s (beyond ``span``: an extrapolation)."""
+    u = s / span
+    u2, u3 = u * u, u * u * u
+    return (2 * u3 - 3 * u2 + 1) * z0 + ((u3 - 2 * u2 + u) * span) * t0 + \
+        (3 * u2 - 2 * u3) * z1 + ((u3 - u2) * span) * t1
 
 
 def _first_crossing(z: np.ndarray, z_new: np.ndarray,

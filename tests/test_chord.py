@@ -160,3 +160,26 @@ def test_a_harmonic_balance_curve_with_chord_steps_has_newtons_folds():
     b = sorted(s.omega / w for s in plain.special_points)
     assert len(a) == len(b) == 4 and np.allclose(a, b, atol=1e-9, rtol=0)
     assert max(p.residual for p in chord.branches[0].points) <= ContinuationOptions().tol
+
+
+def test_a_newton_step_that_ends_above_the_start_fails_at_once():
+    """Newton on atan(x) diverges from |x0| > 1.39 (each step lands farther out): the first
+    Newton step from x0 = 2 ends at |atan| 1.50 against 1.11 at the start, and the iteration
+    stops there ("diverging") instead of wandering through max_iter Jacobians."""
+    calls = {"rj": 0}
+
+    def residual(x):
+        return np.arctan(x)
+
+    def fun(x):
+        calls["rj"] += 1
+        return np.arctan(x), np.array([[1.0 / (1.0 + x[0] ** 2)]])
+
+    x0 = np.array([2.0])
+    it = chord_newton(residual, fun, x0, 1e-12, 16, Factors.of(fun(x0)[1]))
+    assert not it.converged and it.message == "diverging"
+    assert calls["rj"] <= 3  # the start's, and the one fresh Jacobian after the chord step
+    # from |x0| < 1.39 Newton converges, the residual never above the start's
+    ok = chord_newton(residual, fun, np.array([1.2]), 1e-10, 40,
+                      Factors.of(fun(np.array([1.2]))[1]))
+    assert ok.converged and abs(ok.x[0]) <= 1e-10

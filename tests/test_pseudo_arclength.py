@@ -346,3 +346,44 @@ def test_max_points_status():
     res = continuation(problem(circle, 0.2, 1.8), np.array([0.5, 1.0]),
                        ContinuationOptions(max_points=40))
     assert res.status == MAX_POINTS and len(res.points) == 40 and not res.success
+
+
+def test_hermite_cubic_reproduces_a_cubic_curve_inside_and_beyond():
+    """The predictor's cubic through two points with their derivatives is exact for a cubic:
+    inside the span (event trials) and beyond it (the next step's prediction)."""
+    from continuation.pseudo_arclength import _hermite
+    rng = np.random.default_rng(7)
+    c = rng.normal(size=(4, 3))
+
+    def p(s):
+        return c[0] + c[1] * s + c[2] * s ** 2 + c[3] * s ** 3
+
+    def dp(s):
+        return c[1] + 2 * c[2] * s + 3 * c[3] * s ** 2
+
+    span = 0.37
+    for s in (0.0, 0.1, span, 0.5, 0.8):
+        assert np.allclose(_hermite(p(0.0), dp(0.0), p(span), dp(span), span, s), p(s),
+                           atol=1e-13)
+
+
+def test_the_cubic_predictor_takes_fewer_chord_steps_than_the_tangent(monkeypatch):
+    """The circle at the default steps, with chord steps (R alone): the same points on the
+    curve, and fewer evaluations of R than with the tangent's line for predictor (the cubic
+    replaced by it)."""
+    import continuation.pseudo_arclength as pa
+
+    def counted(straight: bool) -> tuple[int, list]:
+        if straight:
+            monkeypatch.setattr(pa, "_hermite", lambda z0, t0, z1, t1, span, s:
+                                z1 + (s - span) * t1 if s > span else z0 + s * t0)
+        pb = ContinuationProblem(circle, np.ones(2), bounds={-1: (0.2, 1.8)}, names={-1: "w"},
+                                 residual=lambda y: circle(y)[0])
+        cont = PseudoArclength(pb, ContinuationOptions(max_points=60))
+        pts = list(cont.follow(np.array([0.5, 1.0])))
+        assert all(abs(circle(q.y)[0][0]) <= ContinuationOptions().tol for q in pts)
+        return cont.residual_evaluations, pts
+
+    cubic, _ = counted(False)
+    line, _ = counted(True)
+    assert cubic < 0.8 * line, (cubic, line)
