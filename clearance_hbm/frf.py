@@ -77,6 +77,11 @@ JACOBIAN_LIMIT = 2500
 #: this fraction of their largest on the branch (see _Run.trace's stop)
 VANISHED = 1e-5
 
+#: a fold on a switched branch's last stretch before it is back on its parent, where the norm
+#: of its odd harmonics stays below this fraction of their largest on the branch, is the
+#: pitchfork's own turn (see _Run.trace's stop)
+VERTEX = 2e-2
+
 #: largest Hill companion matrix (2 ndof (2H+1)) computed at every point of a curve
 HILL_LIMIT = 3000
 
@@ -839,13 +844,17 @@ class _Run:
         z_first: list[np.ndarray] = []
         max_step = options.continuation.max_step
         largest = [0.0]  # of the odd parts' norms on this branch so far
+        above = [0]  # the last point whose odd part was at least VERTEX of the largest
 
         def stop(res: ContinuationResult) -> Stop | None:
             pts = res.points
             cp = pts[-1]
             odd = _odd_part(cp.y, tr) if branch.parent is not None else None
             if odd is not None:
-                largest[0] = max(largest[0], float(np.linalg.norm(odd)))
+                norm = float(np.linalg.norm(odd))
+                largest[0] = max(largest[0], norm)
+                if norm >= VERTEX * largest[0]:
+                    above[0] = len(pts) - 1
             if odd is not None and len(pts) >= 2 and \
                     _back_on_parent(odd, _odd_part(pts[-2].y, tr), largest[0]):
                 # a switched branch is back on its parent where its odd harmonics pass through
@@ -856,9 +865,19 @@ class _Run:
                 # 1.1e-5 to 1.2e-8 against 1e-2 on the branch, down to the smallest step). A fold
                 # located on the segment before is the pitchfork itself, where the parameter has
                 # its extremum along the doubled branch (w - w* ~ eps^2): the parent's doubling
-                # (the last segment's events are not located: the engine drops that point first)
-                last = len(pts) - 3
-                res.events = [e for e in res.events if e.index < last or e.name != FOLD]
+                # (the last segment's events are not located: the engine drops that point first).
+                # So is a fold on the last stretch where the odd part stays below VERTEX of its
+                # largest: there the path creeps through the nearly singular neighbourhood of
+                # the pitchfork and its parameter wanders by the truncation's roughness (the
+                # 10-inertia chain's period-2 branch, back at Omega 0.7731315: Omega went up
+                # and down by 2e-6 over odd parts 0.7 % to 0.06 % of the largest, and with a
+                # first step of 0.0101 the turn between was located as a fold 2.6e-6 before the
+                # doubling; tests/test_frf.py)
+                def vertex(e: LocatedEvent) -> bool:
+                    return e.index >= len(pts) - 3 or (e.index >= above[0] and float(
+                        np.linalg.norm(_odd_part(e.point.y, tr))) < VERTEX * largest[0])
+
+                res.events = [e for e in res.events if e.name != FOLD or not vertex(e)]
                 a, b = float(pts[-2].y[-1]), float(cp.y[-1])
                 branch.rejoin = (min(a, b), max(a, b))
                 lo, hi = (v / w_r if tr.lens is None else v for v in branch.rejoin)

@@ -181,8 +181,10 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     that fixed frequency finds no orbit (the ODE's fold lies a truncation error away):
     validate checks the neighbour off the fold instead and says so; a fold point where
     shooting converges is checked itself (the overhang's recorded turn near Omega 0.24237,
-    1.7e-4 to 3.6e-4 off by truncation, the README's FAIL: the same orbit solved at H 24 is
-    within 1e-4 of shooting's)."""
+    1.7e-4 to 1.1e-3 off by truncation, the nearer the fold the more, the README's FAIL: the
+    same orbit solved at H 24 is within 1e-4 of shooting's). The neighbour's difference is the
+    truncation's too (2.3e-4 at 2.8e-5 from the fold in Omega, 6e-5 at 6.2e-5): the same
+    orbit at H 24 is within 1e-4 of shooting's."""
     response, _ = case2_curve
     b0 = response.branches[0]
     w = b0.omega / response.reference_frequency
@@ -196,21 +198,27 @@ def test_validation_at_a_fold_point_checks_a_neighbour(case2_curve):
     folded = dataclasses.replace(response, branches=[at_fold] + response.branches[1:])
     row = validate_response(folded, points=[(0, fold)])[0]
     assert row.converged and row.index in (fold - 1, fold + 1)
-    assert f"point {fold} at a fold" in row.message and row.error < 1e-4
+    assert f"point {fold} at a fold" in row.message
+    assert _h24_against_shooting(response.model, folded.branches[0].points[row.index]) < 1e-4
     assert "next to the fold point" in format_table(
         validate_response(folded, points=[(0, fold)]), 1e-4)
     turns = [i for i in range(1, w.size - 1) if (w[i] - w[i - 1]) * (w[i + 1] - w[i]) < 0]
     overhang = min(turns, key=lambda i: abs(w[i] - 0.24237))
     row = validate_response(response, points=[(0, overhang)])[0]
     assert row.converged and row.index == overhang and row.message == ""
-    assert 1e-4 < row.error < 1e-3
-    pt = response.branches[0].points[overhang]
-    finer = solve_point(response.model, pt.omega, HBSettings(24, 512),
+    assert row.error > 1e-4  # the README's FAIL
+    assert _h24_against_shooting(response.model, response.branches[0].points[overhang]) < 1e-4
+
+
+def _h24_against_shooting(model, pt: BranchPoint) -> float:
+    """The orbit of a point solved at H 24 from its coefficients, against shooting from it:
+    the largest difference of max, min and mean."""
+    finer = solve_point(model, pt.omega, HBSettings(24, 512),
                         initial=fourier.pad(pt.coefficients, 24))
-    shot = shoot(response.model, finer.omega, finer.state(0.0), 1)
+    shot = shoot(model, finer.omega, finer.state(0.0), 1)
     assert finer.converged and shot.converged
     a, b = finer.summary(), shot.summary
-    assert max(abs(a.max - b.max), abs(a.min - b.min), abs(a.mean - b.mean)) < 1e-4
+    return max(abs(a.max - b.max), abs(a.min - b.min), abs(a.mean - b.mean))
 
 
 def test_case2_stability_agrees_with_shooting(case2_validation):
@@ -306,6 +314,26 @@ def test_case2_accuracy_at_h24():
     assert len(rows) >= 30 and all(r.converged for r in rows)
     assert [(round(r.Omega, 5), r.error) for r in rows if r.error > 1e-4] == []
     assert all(r.stability_agrees for r in rows if not r.near_critical)
+
+
+@pytest.mark.slow
+def test_a_branch_back_on_its_parent_has_no_fold_at_the_pitchfork():
+    """The 10-inertia chain's period-2 branch (H 12) returns to its parent at the doubling at
+    Omega 0.7731315. With a first step of 0.0101 its path crept through the pitchfork's
+    neighbourhood, Omega turning back 2.6e-6 before the doubling, and that turn was located as
+    a fold of the branch (frf.VERTEX leaves such a turn out: without it, 2 folds here). The
+    branch's one fold is its own at Omega 0.77395, whatever the first step."""
+    from benchmarks.bench_foundation import ten_dof_chain
+
+    model = ten_dof_chain(0.1)
+    w = model.reference_frequency()
+    for step in (0.01, 0.0101):
+        r = frequency_response(model, 0.2 * w, 1.0 * w, HBSettings(12, 256),
+                               FRFOptions(continuation=ContinuationOptions(step=step)))
+        kids = [b for b in r.branches if b.q == 2]
+        assert len(kids) == 1 and "returned to the period-1 branch" in kids[0].message
+        folds = [sp.omega / w for sp in kids[0].special if sp.kind == FOLD]
+        assert len(folds) == 1 and abs(folds[0] - 0.77395156) < 1e-6, (step, folds)
 
 
 # -- Fig. 12: period doubling and the period-2 branch against time integration -----------------
