@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from clearance_hbm.branch import FrequencyResponse
+from clearance_hbm.branch import FOLD, FrequencyResponse
 from clearance_hbm.point import PointOptions, solve_point
 from continuation.newton import NewtonOptions
 from formulation import cases, fourier
@@ -49,6 +49,9 @@ ACTIVE_DB = -20.0       # "active": within 20 dB of the first harmonic
 #: below this a harmonic is numerical noise (a response in one stiffness stage is linear and has
 #: none); dB values are clipped here so that noise does not pass for a number
 DB_FLOOR = -150.0
+#: delta_max of n_max = k against n_max = 12 is compared at the same Omega only this far
+#: (relative) from the n_max = k curve's folds (see low_order_against_12)
+FOLD_MARGIN = 1e-3
 #: plain Newton from a close guess; where it fails the point is left out (no slow fallbacks)
 NEWTON = PointOptions(newton=NewtonOptions(fallback=False), homotopy=None,
                       simulation_guess=False)
@@ -70,11 +73,19 @@ def curve_amplitudes(response: FrequencyResponse) -> tuple[np.ndarray, np.ndarra
 def low_order_against_12(model: Model, response: FrequencyResponse, k: int
                          ) -> dict[str, np.ndarray]:
     """Along the n_max = k curve: harmonic k relative to the n_max = 12 first harmonic of the
-    same branch (Newton from the padded n_max = k solution), and both curves' delta_max."""
+    same branch (Newton from the padded n_max = k solution), and both curves' delta_max, with
+    ``near_fold``: points within FOLD_MARGIN of a fold of the n_max = k curve, where the two
+    truncations' folds lie apart and Newton at that Omega can land on the n_max = 12 branch's
+    other side (Case 2 at n_max 4, Omega 0.87426, 1.1e-4 below the fold: delta_max 0.7472
+    against 0.7366, where the neighbours differ by 1e-3 to 2e-3): a comparison of fold
+    positions, not of harmonic content."""
     b = next(b for b in response.branches if b.q == 1)
     settings = HBSettings(12, samples_for(12), 1)
     n = len(b)
     out = {k_: np.full(n, np.nan) for k_ in ("Omega", "A_k", "A1_12", "A1_k", "max_k", "max_12")}
+    folds = np.array([sp.omega for sp in b.special if sp.kind == FOLD])
+    out["near_fold"] = np.array([folds.size > 0 and bool(np.min(np.abs(folds - w)) <=
+                                                         FOLD_MARGIN * w) for w in b.omega])
     for i in range(n):
         sol = b.solution(i)
         out["Omega"][i] = sol.omega / response.reference_frequency
@@ -180,12 +191,13 @@ def claims(study: runner.Study, tag: str, label: str, Omega: np.ndarray, amps: n
     study.report(f"{tag}_peak_dB", [float(rel[peak, k - 1]) for k in ORDERS],
                  f"{label}: dB of harmonics 2, 3, 4 at the primary peak")
     for k, d in low.items():
-        sel = window(d["Omega"], (PRIMARY[0], 1.0))
+        sel = window(d["Omega"], (PRIMARY[0], 1.0)) & ~d["near_fold"]
         err = np.abs(d["max_k"] - d["max_12"])[sel]
         if err.size and np.any(np.isfinite(err)):
             study.report(f"{tag}_primary_delta_max_error_nmax{k}", float(np.nanmax(err)),
                          f"{label}: largest |delta_max(n_max = {k}) - delta_max(n_max = 12)| "
-                         f"for {PRIMARY[0]} < Omega < 1.0 (rad)")
+                         f"for {PRIMARY[0]} < Omega < 1.0 (rad), points within "
+                         f"{FOLD_MARGIN:g} of its folds left out")
 
 
 def one_case(study: runner.Study, axes, label: str, tag: str, model: Model,

@@ -41,6 +41,9 @@ NMAX = (1, 2, 3, 4, 6, 8, 12, 16, 20, 24)
 ORDERS = (2, 3, 4)
 #: check points keep this distance from |mu| = 1 (see check_points)
 CHECK_MARGIN = 0.1
+#: a simulation whose p2p differs from the HBM orbit it started on by more than this share
+#: has left it for another orbit (see check_points), and of how many candidates in a peak
+STAYED, CANDIDATES = 0.1, 4
 #: the tolerances "how many harmonics are needed" is answered for
 TOLERANCES = {"1e-3 rad": lambda err, ref: err < 1e-3, "1 %": lambda err, ref: err < 0.01 * ref}
 
@@ -62,7 +65,11 @@ def check_points(model, branch, peaks: list[Peak]) -> tuple[SimulationSweep, lis
     hbm_at_sweep applies), and the indices in ``peaks`` of the peaks checked. Points within
     CHECK_MARGIN of |mu| = 1 are passed over: at a fold tip the orbit exists only for n_max
     whose fold lies beyond that frequency, which would turn a comparison of accuracy into one
-    of fold positions."""
+    of fold positions. So are points whose simulation leaves the orbit it started on (its
+    p2p off by more than STAYED): the ODE's own fold lies on the near side of the point
+    (Fig. 14's Omega_P/2 peak at n_max 4, Omega 0.37404, |mu| 0.85: the simulation settled
+    at p2p 0.082 against the HBM's 0.115), and the next candidate of largest p2p is taken,
+    up to CANDIDATES of them."""
     Om, period, coefficients, checked = [], [], [], []
     values = {k: [] for k in ("mean", "max", "min", "rms", "p2p")}
     stable, p2p = branch.stable, branch.column("p2p")
@@ -70,12 +77,13 @@ def check_points(model, branch, peaks: list[Peak]) -> tuple[SimulationSweep, lis
         lo, hi = pk.points[0], min(len(branch), pk.points[1] + 1)
         mu = np.array([np.abs(pt.multipliers).max() for pt in branch.points[lo:hi]])
         cand = np.where((stable[lo:hi] == 1) & (mu < 1.0 - CHECK_MARGIN), p2p[lo:hi], -np.inf)
-        if not np.isfinite(cand).any():
+        order = [lo + int(k) for k in np.argsort(-cand, kind="stable")[:CANDIDATES]
+                 if np.isfinite(cand[k])]
+        got = _staying(model, branch, order, p2p)
+        if got is None:
             continue
-        i = lo + int(np.argmax(cand))
+        i, r = got
         checked.append(j)
-        r = simulate(model, float(branch.omega[i]), branch.solution(i).state(0.0),
-                     options=SWEEP_SIMULATION)
         Om.append(float(branch.omega[i] / model.reference_frequency()))
         period.append(r.period or 0)
         coefficients.append(r.coefficients(COEFFICIENT_HARMONICS) if r.period else None)
@@ -84,6 +92,17 @@ def check_points(model, branch, peaks: list[Peak]) -> tuple[SimulationSweep, lis
     return SimulationSweep("NS", np.array(Om), np.array(period, dtype=int),
                            {k: np.array(v) for k, v in values.items()}, None, 0.0,
                            coefficients), checked
+
+
+def _staying(model, branch, order: list[int], p2p: np.ndarray):
+    """(i, simulation) at the first point i of ``order`` whose simulation started on the HBM
+    orbit stays on it (p2p within STAYED), or None."""
+    for i in order:
+        r = simulate(model, float(branch.omega[i]), branch.solution(i).state(0.0),
+                     options=SWEEP_SIMULATION)
+        if abs(r.summary.p2p - p2p[i]) <= STAYED * p2p[i]:
+            return i, r
+    return None
 
 
 def one_case(study: runner.Study, label: str, tag: str, model, span: tuple[float, float],

@@ -64,7 +64,14 @@ def test_period_doubling_locus_closes_and_has_multiplier_minus_one(pd_loci):
     ends = [e for e in pd_loci.events if e.kind == "doubling_interval_end"]
     assert len(ends) == 1 and 0.05 < ends[0].parameter < 0.2
     alphas = [p.parameter for p in lc.points]
-    assert min(alphas) == pytest.approx(ends[0].parameter, abs=1e-6)
+    end = ends[0].parameter
+    assert end <= min(alphas) + 1e-12  # the locus's extreme
+    # where the doublings meet: a frequency response of its own (no locus) finds the two
+    # 5e-5 above that alpha and none 5e-5 below
+    for shift, count in ((5e-5, 2), (-5e-5, 0)):
+        model = cases.get_case("fig12").with_parameters(alpha=end + shift)
+        r = frequency_response(model, 1.3, 1.5, options=FRFOptions(branch_switching=False))
+        assert sum(sp.kind == "period_doubling" for sp in r.special_points) == count, shift
     pick = [lc.points[i] for i in (len(lc.points) // 5, len(lc.points) // 2,
                                    4 * len(lc.points) // 5)]
     for pt in pick:

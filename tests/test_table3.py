@@ -53,10 +53,9 @@ def test_sidedness_against_simulation(case2_curves):
         peak = t3._primary(r)
         hbm_sides = t3._peak_sides(r, peak)
         model = t3.model_of(variant, params)
-        b = t3._main(r)
-        i = int(np.argmin(np.abs(b.omega - peak.omega)))
-        if b.stable[i] == 0:
-            pytest.skip("the point nearest the peak is unstable")
+        # the located peak's own verdict (not the nearest recorded point's, which lay past
+        # the stability change at the peak when the steps fell so: the test was skipped)
+        assert peak.stable, variant
         # from the located peak's own orbit: the nearest recorded point lies at another
         # frequency, and at this one its state can lie in the small orbit's basin (it did,
         # 2.6e-4 off in Omega next to the overhang's fold)
