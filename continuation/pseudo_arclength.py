@@ -22,20 +22,19 @@ chain's 4073 and 1153 against 5104 and 1132). Across a corner of the path (below
 means nothing: where it strays from the line by more than a quarter of the step, and at the
 retry after a step it predicted failed its corrector or moved too far (a turn of the tangent is
 the path's, not the prediction's), the line predicts alone. An event's trial points between two
-points start from the cubic through both, an interpolation. (An earlier try of the second-order
-term alone was reverted unexplained in 6bbb3d2; where it differs from this one's results, on
-the 10-inertia chain's period-2 branch, see frf's VERTEX.) Corrector: Newton on the bordered system
-[R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the hyperplane normal to the tangent), which
-passes folds where a fixed-parameter Newton cannot. (The Moore-Penrose corrector of the former
-homotopy follower did the same job; on the homotopy of every test case this one needs no more
-evaluations, so one corrector stays.) Where the problem gives R alone (``residual``), the
-Newton iteration keeps the previous point's bordered matrix, factorised already for its
-tangent, while it contracts fast (chord steps, :func:`continuation.newton.chord_newton`; the
-last row turned from t_prev to t by Sherman-Morrison, :class:`_Bordered`), and evaluates the
-Jacobian where the iterate is predicted converged, so that the point's Jacobian is its own:
-on the 10-inertia chain at H 12 R alone costs a fifth of R with its Jacobian, and a point
-then takes about 5 of the one and 1.1 of the other with one LU, against 3.15 of the latter
-and 3 LUs (measured).
+points start from the cubic through both, an interpolation. (An earlier try of the
+second-order term alone, 852de36, was reverted in 6bbb3d2 without a stated reason.)
+Corrector: Newton on the bordered system [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the
+hyperplane normal to the tangent), which passes folds where a fixed-parameter Newton cannot.
+(The Moore-Penrose corrector of the former homotopy follower did the same job; on the homotopy
+of every test case this one needs no more evaluations, so one corrector stays.) Where the
+problem gives R alone (``residual``), the Newton iteration keeps the previous point's bordered
+matrix, factorised already for its tangent, while it contracts fast (chord steps,
+:func:`continuation.newton.chord_newton`; the last row turned from t_prev to t by
+Sherman-Morrison, :class:`_Bordered`), and evaluates the Jacobian where the iterate is predicted
+converged, so that the point's Jacobian is its own: on the 10-inertia chain at H 12 R alone
+costs a fifth of R with its Jacobian, and a point then takes about 5 of the one and 1.1 of the
+other with one LU, against 3.15 of the latter and 3 LUs (measured).
 
 Step control: a step is rejected and retried shorter when the corrector fails, when it moved the
 point far from the prediction, or when the tangent turned by more than ``max_angle``; an accepted
