@@ -22,8 +22,11 @@ chain's 4073 and 1153 against 5104 and 1132). Across a corner of the path (below
 means nothing: where it strays from the line by more than a quarter of the step, and at the
 retry after a step it predicted failed its corrector or moved too far (a turn of the tangent is
 the path's, not the prediction's), the line predicts alone. An event's trial points between two
-points start from the cubic through both, an interpolation. (An earlier try of the
-second-order term alone, 852de36, was reverted in 6bbb3d2 without a stated reason.)
+points start from the cubic through both, an interpolation. All of this only where the
+corrector takes chord steps (the problem gives R alone): with Newton alone on the loci's
+defining systems the cubic cost more evaluations (the fold locus of Case 2 in F_p: 481 for 124
+points against 405 for 101). (An earlier try of the second-order term alone, 852de36, was
+reverted in 6bbb3d2 without a stated reason.)
 Corrector: Newton on the bordered system [R(z); t . (z - z_pred)] = 0 (pseudo-arc-length, the
 hyperplane normal to the tangent), which passes folds where a fixed-parameter Newton cannot.
 (The Moore-Penrose corrector of the former homotopy follower did the same job; on the homotopy
@@ -220,7 +223,7 @@ class PseudoArclength:
             checkpoint()
             pred = z + h * t
             predicted = False
-            if behind is not None and cubic:
+            if behind is not None and cubic and pb.residual is not None:
                 z_b, t_b, a = behind
                 guess = _hermite(z_b, t_b, z, t, a, a + h)
                 # the hyperplane stays through z + h t, normal to t: the step is still h
@@ -320,9 +323,11 @@ class PseudoArclength:
         def g(h: float) -> float:
             if h in values:
                 return values[h]
-            # the cubic through both ends, moved onto the hyperplane h along a's tangent
-            pred = _hermite(za, a.tangent, zb, b.tangent, span, h * span / h_b)
-            pred += (h - float(a.tangent @ (pred - za))) * a.tangent
+            pred = za + h * a.tangent
+            if self.problem.residual is not None:
+                # the cubic through both ends, moved onto the hyperplane h along a's tangent
+                pred = _hermite(za, a.tangent, zb, b.tangent, span, h * span / h_b)
+                pred += (h - float(a.tangent @ (pred - za))) * a.tangent
             trial = self.correct(pred, a.tangent, chord)
             if trial is None:
                 raise _TrialFailed
