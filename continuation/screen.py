@@ -45,23 +45,28 @@ check was the curve's first Hill eigenproblem, and it counted towards Hill's con
 A cheap method may come with its own estimate of the error of its max |mu| (``error``; for the
 orbit monodromy, how far the truncation's displacement of the orbit's contact times moves it,
 :mod:`formulation.monodromy`). It costs about as much again as the cheap result, so it is asked
-for only where the exact method is about to run for a re-check (drift or signature): where the
-cheap max |mu| is farther from 1 than ``margin`` + 3 e (e the estimate), the cheap result
-passes the check itself and stands (counted in :attr:`Screen.vouched`), and d stays the
-difference last measured. The first check of a branch and every point next to 1 still take the
-exact method: d is a measured difference between the two methods, and next to a stability
-change the sign changes of the test functions are to be seen on the exact method's values
-(letting estimates pass checks there too, and decide sign changes where they were small at
-both ends, lost both Neimark-Sacker points of NLvib's example 03 at H 21 when the curve ran
-from 0.8 down to 0.5 rad/s: the two methods' changes lie apart). Where the estimate is large
-the exact method runs as before: on example 03 the orbit monodromy's verdict is wrong at 5 of
-37 points that shooting checked (Omega 0.48-0.52, shallow contacts of the stiff stop), and its
-estimate there is 0.29 to 1.4. Hill's full eigenproblems with and without the estimates, the
-same special points and the same verdict at every point where | |mu| - 1 | > 0.02 (1008 to
-1150 counted per curve): the 10-inertia chain at H 24 (Omega 0.2-1.0, no switching) 36
-against 67 (33.5 against 47.3 s, the faster of two runs each), clutch_and_gear.toml's default
-curve at H 24 230 against 485 (31.5 against 45.4 s of three) and at H 12 480 against 631
-(11.1 against 11.9 s), the chain's default at H 12 5 against 6.
+for only where the exact method is about to run for a re-check (drift or signature): where e
+(the estimate) is within ``agreement`` and the cheap max |mu| is farther from 1 than ``margin``
++ 3 e, the cheap result passes the check itself and stands (counted in :attr:`Screen.vouched`),
+and d stays the difference last measured. (A larger e would pass the verdict but store a max
+|mu| as far off: on example 03 at H 32 the orbit's 2.41-3.20 over Omega 0.673-0.689 against
+shooting's 2.61-3.40, e 0.32-0.38; with e bounded, the exact method runs there, finds them apart
+and stands in, as for any check that disagrees. The bound costs clutch_and_gear's default curve
+at H 24 304 full eigenproblems against 172, at H 12 145 against 129, the 10-inertia chain at H
+24 13 against 12.) The first check of a branch and every point next to 1 still take the exact
+method: d is a measured difference between the two methods, and next to a stability change the
+sign changes of the test functions are to be seen on the exact method's values (letting
+estimates pass checks there too, and decide sign changes where they were small at both ends,
+lost both Neimark-Sacker points of NLvib's example 03 at H 21 when the curve ran from 0.8 down
+to 0.5 rad/s: the two methods' changes lie apart). Where the estimate is large the exact method
+runs as before: on example 03 the orbit monodromy's verdict is wrong at 5 of 37 points that
+shooting checked (Omega 0.48-0.52, shallow contacts of the stiff stop), and its estimate there
+is 0.29 to 1.4. Hill's full eigenproblems with and without the estimates, the same special
+points and the same verdict at every point where | |mu| - 1 | > 0.02 (1008 to 1150 counted per
+curve): the 10-inertia chain at H 24 (Omega 0.2-1.0, no switching) 36 against 67 (33.5 against
+47.3 s, the faster of two runs each), clutch_and_gear.toml's default curve at H 24 230 against
+485 (31.5 against 45.4 s of three) and at H 12 480 against 631 (11.1 against 11.9 s), the
+chain's default at H 12 5 against 6.
 
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.ends`, which the continuation engine calls there) and
@@ -179,11 +184,18 @@ class Screen:
         return self._cheap(cp)
 
     def _vouched(self, cp: ContinuationPoint, cheap: Any) -> bool:
-        """Does the cheap result's own error estimate e pass a check: is its max |mu| farther
-        from 1 than ``margin`` + 3 e (the rule for the last check's difference d)? False
-        without ``error``."""
-        if self._error is None or not abs(float(cheap.max_abs) - 1.0) > \
-                self.options.margin + 3.0 * float(self._error(cp, cheap)):
+        """Does the cheap result's own error estimate e pass a check: is e within
+        ``agreement`` (what a measured difference may be for the cheap result to stand) and its
+        max |mu| farther from 1 than ``margin`` + 3 e (the rule for the last check's difference
+        d)? False without ``error``. Without the first condition, a verdict right by a wide
+        margin stood with its max |mu| as far off as e says: NLvib's example 03 at H 32 stored
+        the orbit monodromy's 2.41-3.20 over Omega 0.673-0.689 against shooting's (and Hill's)
+        2.61-3.40, e 0.32-0.38."""
+        if self._error is None:
+            return False
+        e = float(self._error(cp, cheap))
+        if not (e <= self.options.agreement and
+                abs(float(cheap.max_abs) - 1.0) > self.options.margin + 3.0 * e):
             return False
         self.vouched += 1
         return True

@@ -489,8 +489,11 @@ def _passed_checks(monkeypatch) -> list[float]:
 def test_where_the_orbits_own_estimate_passes_a_check_the_verdict_is_shootings(monkeypatch):
     """clutch_and_gear.toml (three clearances' worth of contacts, H 12), Omega 0.55-0.75:
     where the orbit monodromy's estimate passed a drift or contact check instead of Hill's
-    full eigenproblem (stable and unstable points, |mu| 0.6 to 3.4 on this stretch), the
-    stored verdict is shooting's at every sampled point."""
+    full eigenproblem (stable and unstable points, |mu| 0.7 to 3.4 on this stretch), the
+    stored verdict is shooting's at every such point, and the stored max |mu| is within the
+    screen's agreement (0.01) of shooting's: an estimate passes a check only when it is that
+    small (measured 0.004 at most; with estimates up to 0.38 passing, on example 03 at H 32 the
+    stored max |mu| was 0.2 off)."""
     from clearance_hbm.validate import validate_response
 
     passed = _passed_checks(monkeypatch)
@@ -500,14 +503,15 @@ def test_where_the_orbits_own_estimate_passes_a_check_the_verdict_is_shootings(m
     r = frequency_response(model, 0.55 * w, 0.75 * w, HBSettings(12, 256),
                            FRFOptions(branch_switching=False))
     b = r.branches[0]
-    assert len(passed) >= 20
+    assert len(passed) >= 5
     at = sorted({int(np.argmin(np.abs(b.omega - x))) for x in passed})
-    picks = at[::max(1, len(at) // 8)]
-    rows = validate_response(r, points=[(0, i) for i in picks])
+    rows = validate_response(r, points=[(0, i) for i in at])
     counted = [x for x in rows if x.converged and not x.near_critical]
-    assert len(counted) >= 6 and {x.monodromy_stable for x in counted} == {True, False}
-    assert all(x.stability_agrees for x in counted), [
-        (x.Omega, x.hill_max_multiplier, x.monodromy_max_multiplier) for x in counted]
+    assert len(counted) >= 5 and {x.monodromy_stable for x in counted} == {True, False}
+    got = [(x.Omega, x.hill_max_multiplier, x.monodromy_max_multiplier) for x in counted]
+    assert all(x.stability_agrees for x in counted), got
+    assert all(abs(x.hill_max_multiplier - x.monodromy_max_multiplier) <= 0.01
+               for x in counted), got
 
 
 def test_estimates_leave_the_checks_next_to_1_and_at_shallow_contacts_to_hill():
