@@ -123,9 +123,10 @@ class FRFOptions:
         same eigenvalues to rounding, about a quarter of the full eigenproblem's time at H 12),
         and for several DOF the orbit monodromy (where the orbit's contacts change it is
         checked too, and a drift or contact check passes without Hill where the orbit's own
-        error estimate puts its max |mu| farther from 1 than the screen's margin + 3 times
-        the estimate; where Hill runs, its last set is followed when near, ``hill_near``), on
-        branches whose Hill companion has at least ``SCREEN_FROM`` rows
+        error estimate is within the screen's agreement and puts its max |mu| farther from 1
+        than the screen's margin + 3 times the estimate; where Hill runs, its last set is
+        followed when near, ``hill_near``), on branches whose Hill companion has at least
+        ``SCREEN_FROM`` rows
         (below, the full Hill costs no more). Verdicts and special points are Hill's where its
         set holds Liouville's product, the cheaper method's where it does not; on a branch
         where more of Hill's sets miss it than hold it, Hill is retired (continuation.screen)

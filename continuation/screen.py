@@ -61,12 +61,12 @@ lost both Neimark-Sacker points of NLvib's example 03 at H 21 when the curve ran
 to 0.5 rad/s: the two methods' changes lie apart). Where the estimate is large the exact method
 runs as before: on example 03 the orbit monodromy's verdict is wrong at 5 of 37 points that
 shooting checked (Omega 0.48-0.52, shallow contacts of the stiff stop), and its estimate there
-is 0.29 to 1.4. Hill's full eigenproblems with and without the estimates, the same special
-points and the same verdict at every point where | |mu| - 1 | > 0.02 (1008 to 1150 counted per
-curve): the 10-inertia chain at H 24 (Omega 0.2-1.0, no switching) 36 against 67 (33.5 against
-47.3 s, the faster of two runs each), clutch_and_gear.toml's default curve at H 24 230 against
-485 (31.5 against 45.4 s of three) and at H 12 480 against 631 (11.1 against 11.9 s), the
-chain's default at H 12 5 against 6.
+is 0.29 to 1.4. Hill's full eigenproblems with and without the estimates (measured before e was
+bounded by ``agreement``), the same special points and the same verdict at every point where |
+|mu| - 1 | > 0.02 (1008 to 1150 counted per curve): the 10-inertia chain at H 24 (Omega 0.2-1.0,
+no switching) 36 against 67 (33.5 against 47.3 s, the faster of two runs each),
+clutch_and_gear.toml's default curve at H 24 230 against 485 (31.5 against 45.4 s of three) and
+at H 12 480 against 631 (11.1 against 11.9 s), the chain's default at H 12 5 against 6.
 
 A test function of the multipliers that changes sign between two points is re-evaluated with
 the exact method at both (:meth:`Screen.ends`, which the continuation engine calls there) and

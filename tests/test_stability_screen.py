@@ -542,3 +542,17 @@ def test_estimates_leave_the_checks_next_to_1_and_at_shallow_contacts_to_hill():
     # the orbit monodromy alone is wrong there: what the screen must not let stand
     assert any(x.orbit_stable != x.monodromy_stable for x in counted)
 
+
+
+def test_an_estimate_above_the_agreement_does_not_pass_a_check():
+    """A drift check at max |mu| 0.5 with the cheap result's estimate 0.05: far enough from 1
+    for the verdict (0.5 > margin + 3 e = 0.16), but the stored |mu| could be 0.05 off, more
+    than the screen's agreement (0.01) lets a cheap result stand with: the exact method runs.
+    With e 5e-3 the same check passes."""
+    cheap = [_result(0.3, "cheap"), _result(0.5, "cheap")]
+    exact = [_result(c.max_abs + 1e-3, "exact", c.crossings) for c in cheap]
+    for e, method in ((0.05, "exact"), (5e-3, "cheap")):
+        fake = _Fake(cheap, exact)
+        s = fake.screen(errors=[e, e])
+        assert [s(_cp(i)).method for i in range(2)] == ["exact", method], e
+        assert s.vouched == (method == "cheap")
